@@ -1,0 +1,7 @@
+"""Online multi-object tracking: per-class Hungarian association on embedding distance,
+mask IoU and a centre-of-mass gate (PointTrack and the seed paper's modified rule)."""
+
+from motskit.tracking.config import ClassParams, PRESETS, TrackerConfig, load_tracker_config
+from motskit.tracking.tracker import Tracker
+
+__all__ = ["ClassParams", "PRESETS", "Tracker", "TrackerConfig", "load_tracker_config"]

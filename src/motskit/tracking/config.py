@@ -1,0 +1,178 @@
+"""Tracker configuration: one dataclass with per-class parameters, and the named presets.
+
+Preset mechanism (one source of truth): the presets are defined here in code
+(`PRESETS`, overrides of the dataclass defaults); `configs/tracker_<name>.yaml` in the
+repository mirror them exactly (a test checks this). `load_tracker_config(name)` builds a
+preset from code, so it works from any install; `load_tracker_config(path.yaml)` loads a
+YAML file on top of the dataclass defaults (unknown keys are errors).
+
+The similarity of detection i and track j (both of one class) is
+
+    sim = emb_scale * (emb_offset - D(e_i, e_j)) + iou_weight * IoU(mask_i, mask_j)
+          - centre_weight * |R(C_i) - predicted R(C_j)| / size_j
+
+with D the Euclidean distance of embeddings; without embeddings D is taken as 0 (the
+distance term drops out, leaving its constant). A pair is a candidate only when
+sim > threshold, IoU >= min_iou and (if gate) it passes the centre-of-mass gate:
+|R(C_i) - predicted R(C_j)| <= size_j * (gate_base + gate_growth * (gap - 1)),
+size_j = sqrt(mask area), gap = frames since the track was last seen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from motskit import config as cfgmod
+from motskit.data.classes import CAR, PEDESTRIAN
+
+
+@dataclass
+class ClassParams:
+    """Association and lifecycle parameters of one class."""
+
+    # similarity: s * (o - D) + w * IoU - centre_weight * normalised centre distance
+    emb_scale: float = 1.0
+    emb_offset: float = 0.0
+    iou_weight: float = 1.0
+    centre_weight: float = 0.0
+    threshold: float = 0.0  # a pair is a candidate only if sim > threshold
+    min_iou: float = 0.0  # ... and IoU >= min_iou
+    # centre-of-mass gate (the seed paper's movement limit), in units of sqrt(mask area)
+    gate: bool = False
+    gate_base: float = 1.0  # limit for a gap of 1 frame
+    gate_growth: float = 0.5  # added per further frame of gap
+    gate_max_area_ratio: float = 0.0  # reject pairs whose areas differ by more (0: off)
+    # constant-velocity model of centre and scale
+    motion: bool = False  # predict the centre (gate) forward by velocity * gap
+    iou_motion: bool = False  # IoU against the last mask shifted by velocity * gap
+    velocity_momentum: float = 0.5  # EMA weight of the old velocity
+    max_predict_gap: int = 30  # prediction is frozen beyond this many frames
+    # lifecycle
+    keep_alive: int = 30  # unmatched tracks stay matchable this many frames
+    birth_score: float = 0.0  # unmatched detections start a track if score >= this
+    match_score: float = 0.0  # detections below this score are ignored altogether
+    min_hits: int = 1  # a new track is reported (and gets an id) after this many hits
+    emb_momentum: float = 0.0  # track embedding EMA weight of the old value (0: last only)
+
+
+@dataclass
+class TrackerConfig:
+    """All tracker parameters. Class 10 (ignore) is never tracked."""
+
+    car: ClassParams = field(default_factory=ClassParams)
+    pedestrian: ClassParams = field(default_factory=ClassParams)
+
+    def params(self, cls: int) -> ClassParams:
+        if cls == CAR:
+            return self.car
+        if cls == PEDESTRIAN:
+            return self.pedestrian
+        raise ValueError(f"class {cls} is not tracked (only 1 car, 2 pedestrian)")
+
+
+# PointTrack's TrackHelper (spec §4): per-class s, o, w, t; keep-alive 30; immediate birth;
+# last embedding and last mask only; no gate, no motion.
+_PT_CAR = dict(emb_scale=1.0091, emb_offset=8.8102, iou_weight=0.74, threshold=0.8166, keep_alive=30)
+_PT_PED = dict(emb_scale=1.3438, emb_offset=9.4471, iou_weight=0.54, threshold=0.4799, keep_alive=30)
+
+# The seed paper (spec §6): S = -D + alpha * IoU with PointTrack's values in that form
+# (alpha = w/s, threshold = t/s - o), plus a centre-of-mass movement limit between
+# adjacent frames, normalised by object size; no motion model, no gap scaling.
+_PAPER_CAR = dict(emb_scale=1.0, emb_offset=0.0, iou_weight=0.74 / 1.0091,
+                  threshold=0.8166 / 1.0091 - 8.8102, keep_alive=30,
+                  gate=True, gate_base=1.0, gate_growth=0.0)
+_PAPER_PED = dict(emb_scale=1.0, emb_offset=0.0, iou_weight=0.54 / 1.3438,
+                  threshold=0.4799 / 1.3438 - 9.4471, keep_alive=30,
+                  gate=True, gate_base=1.0, gate_growth=0.0)
+
+# motskit's default: the paper's form plus a gap-scaled gate around a constant-velocity
+# prediction, IoU against the motion-shifted mask, a centre-distance term, an embedding EMA,
+# and score thresholds. Numbers tuned on benchmarks/association.py's tuning sequences.
+_DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, keep_alive=30, gate=True,
+                   motion=True, iou_motion=True, emb_momentum=0.8)
+_DEF_CAR = dict(_DEF_COMMON, iou_weight=0.74 / 1.0091, threshold=0.8166 / 1.0091 - 8.8102,
+                centre_weight=0.1, gate_base=0.6, gate_growth=0.3, gate_max_area_ratio=3.0,
+                birth_score=0.0, min_hits=1)
+_DEF_PED = dict(_DEF_COMMON, iou_weight=0.54 / 1.3438, threshold=0.4799 / 1.3438 - 9.4471,
+                centre_weight=0.1, gate_base=0.6, gate_growth=0.3, gate_max_area_ratio=3.0,
+                birth_score=0.0, min_hits=1)
+
+PRESETS: dict[str, dict] = {
+    "pointtrack": {"car": _PT_CAR, "pedestrian": _PT_PED},
+    "paper": {"car": _PAPER_CAR, "pedestrian": _PAPER_PED},
+    "default": {"car": _DEF_CAR, "pedestrian": _DEF_PED},
+}
+
+
+def preset(name: str) -> TrackerConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown tracker preset {name!r}; known: {sorted(PRESETS)}")
+    return cfgmod.from_dict(TrackerConfig, PRESETS[name], f"preset {name}")
+
+
+def load_tracker_config(name_or_path: str | Path | None = "default", overrides: dict | None = None) -> TrackerConfig:
+    """A preset name (`pointtrack`, `paper`, `default`) or a YAML file path -> TrackerConfig.
+
+    A YAML file may start from a preset with a top-level `preset: NAME` key; its other
+    keys override that preset (or the dataclass defaults when absent).
+    """
+    if name_or_path is None:
+        name_or_path = "default"
+    s = str(name_or_path)
+    if s in PRESETS:
+        data = {k: dict(v) for k, v in PRESETS[s].items()}
+        where = f"preset {s}"
+    else:
+        p = Path(s)
+        if not p.exists():
+            raise ValueError(f"{s}: neither a tracker preset ({', '.join(sorted(PRESETS))}) nor an existing YAML file")
+        import yaml
+
+        try:
+            loaded = yaml.safe_load(p.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise ValueError(f"{p}: invalid YAML: {e}") from None
+        if not isinstance(loaded, dict):
+            raise ValueError(f"{p}: top level must be a mapping")
+        base = loaded.pop("preset", None)
+        data = {}
+        if base is not None:
+            if base not in PRESETS:
+                raise ValueError(f"{p}: unknown preset {base!r}; known: {sorted(PRESETS)}")
+            data = {k: dict(v) for k, v in PRESETS[base].items()}
+        data = cfgmod._deep_update(data, loaded)
+        where = str(p)
+    if overrides:
+        data = cfgmod._deep_update(data, overrides)
+    cfg = cfgmod.from_dict(TrackerConfig, data, where)
+    for name in ("car", "pedestrian"):
+        cp = getattr(cfg, name)
+        if isinstance(cp, dict):  # nested keys given without a dataclass annotation match
+            setattr(cfg, name, cfgmod.from_dict(ClassParams, cp, f"{where}.{name}"))
+        validate(getattr(cfg, name), f"{where}.{name}")
+    return cfg
+
+
+def validate(p: ClassParams, where: str) -> None:
+    if p.keep_alive < 0:
+        raise ValueError(f"{where}: keep_alive must be >= 0, got {p.keep_alive}")
+    if p.min_hits < 1:
+        raise ValueError(f"{where}: min_hits must be >= 1, got {p.min_hits}")
+    for k in ("emb_momentum", "velocity_momentum"):
+        v = getattr(p, k)
+        if not 0.0 <= v < 1.0:
+            raise ValueError(f"{where}: {k} must be in [0, 1), got {v}")
+    if p.gate and p.gate_base <= 0:
+        raise ValueError(f"{where}: gate_base must be > 0 when gate is on")
+
+
+def preset_yaml(name: str) -> str:
+    """The YAML text that configs/tracker_<name>.yaml holds (full config, all fields)."""
+    return (f"# motskit tracker preset '{name}' (mirrors motskit.tracking.config.PRESETS;\n"
+            f"# regenerate with motskit.tracking.config.preset_yaml)\n" + cfgmod.dump_yaml(preset(name)))
+
+
+def to_dict(cfg: TrackerConfig) -> dict:
+    return dataclasses.asdict(cfg)

@@ -1,0 +1,163 @@
+"""Streaming multi-object tracker: one `update(detections)` call per frame.
+
+Per class (a car never takes a pedestrian's track), detections are matched to the class's
+active tracks with the Hungarian method on the similarity described in
+`motskit.tracking.config`, restricted to candidate pairs (threshold, minimum IoU and the
+centre-of-mass gate around a constant-velocity prediction). Matched tracks take the
+detection's mask, centre and (EMA of) embedding; unmatched detections with enough score
+start tracks; unmatched tracks stay matchable for `keep_alive` frames. Class 10 is never
+tracked. Everything is deterministic: no randomness, stable orders.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from motskit.data.classes import CAR, PEDESTRIAN
+from motskit.data.containers import Detections
+from motskit.tracking import association as A
+from motskit.tracking.config import TrackerConfig
+from motskit.tracking.track import Track
+
+TRACKED = (CAR, PEDESTRIAN)
+
+
+def make_id(cls: int, n: int) -> int:
+    """KITTI MOTS style id class*1000 + n (n = 1, 2, ...); from the 1000th track of a class
+    on, class*100000 + n, so ids stay unique across classes."""
+    return cls * 1000 + n if n < 1000 else cls * 100000 + n
+
+
+class Tracker:
+    """Online tracker. `update()` returns the tracks reported this frame as Detections with
+    ids set and disjoint masks; `reset()` starts a new sequence."""
+
+    def __init__(self, config: TrackerConfig | None = None):
+        self.config = config or TrackerConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.frame = -1
+        self.tracks: list[Track] = []
+        self._next = {c: 1 for c in TRACKED}
+
+    def _new_id(self, cls: int) -> int:
+        n = self._next[cls]
+        self._next[cls] = n + 1
+        return make_id(cls, n)
+
+    def update(self, dets: Detections, frame: int | None = None) -> Detections:
+        """Associate one frame's detections. frame: its index (default: previous + 1);
+        frames must increase, a skipped index counts as a frame without detections."""
+        t = self.frame + 1 if frame is None else int(frame)
+        if t <= self.frame:
+            raise ValueError(f"frame {t}: frames must increase (last was {self.frame})")
+        self.frame = t
+        n = len(dets)
+        cfg = self.config
+        ids = np.full(n, -1, dtype=np.int64)
+        keep = np.zeros(n, dtype=bool)
+        if n:
+            keep = np.isin(dets.classes, TRACKED)
+            for c in TRACKED:
+                p = cfg.params(c)
+                keep[dets.classes == c] &= dets.scores[dets.classes == c] >= p.match_score
+        sel = np.flatnonzero(keep)
+        crops, boxes, areas = [], np.zeros((0, 4), np.int64), np.zeros(0, np.int64)
+        if len(sel):
+            bm = dets.get_bitmaps()
+            fboxes = A.boxes_of(dets)
+            crops, boxes, areas, centres = A.frame_crops(bm[sel], fboxes[sel])
+            ok = areas > 0
+            sel, crops = sel[ok], [c for c, o in zip(crops, ok) if o]
+            boxes, areas, centres = boxes[ok], areas[ok], centres[ok]
+        emb = dets.embeddings
+        for c in TRACKED:
+            p = cfg.params(c)
+            di = np.flatnonzero(dets.classes[sel] == c)  # positions within sel
+            tracks = [tr for tr in self.tracks if tr.cls == c and t - tr.last_frame <= p.keep_alive]
+            matched_d = set()
+            if len(di) and tracks:
+                pairs = self._associate(t, p, tracks, di, sel, crops, boxes, areas, centres, emb)
+                for a, b in pairs:
+                    k = int(di[a])
+                    tr = tracks[b]
+                    tr.update(t, np.ascontiguousarray(crops[k]), boxes[k].copy(), int(areas[k]), centres[k],
+                              None if emb is None else emb[sel[k]], p)
+                    if tr.track_id < 0 and tr.hits >= p.min_hits:
+                        tr.track_id = self._new_id(c)
+                    if tr.track_id >= 0:
+                        ids[sel[k]] = tr.track_id
+                    matched_d.add(k)
+            for k in di:
+                k = int(k)
+                if k in matched_d or dets.scores[sel[k]] < p.birth_score:
+                    continue
+                tr = Track(c, np.ascontiguousarray(crops[k]), boxes[k].copy(), int(areas[k]),
+                           centres[k].astype(np.float64), t,
+                           None if emb is None else np.asarray(emb[sel[k]], dtype=np.float64))
+                if p.min_hits <= 1:
+                    tr.track_id = self._new_id(c)
+                    ids[sel[k]] = tr.track_id
+                self.tracks.append(tr)
+        # drop expired tracks, and tentative ones that missed a frame
+        alive = []
+        for tr in self.tracks:
+            p = cfg.params(tr.cls)
+            if tr.track_id < 0 and tr.last_frame < t:
+                continue
+            if t - tr.last_frame < p.keep_alive:
+                alive.append(tr)
+        self.tracks = alive
+        out_idx = np.flatnonzero(ids >= 0)
+        out = dets.select(out_idx)
+        out.ids = ids[out_idx]
+        if len(out) > 1 and self._overlapping(out_idx, sel, crops, boxes, areas):
+            out = out.disjoint()
+        return out
+
+    def _associate(self, t, p, tracks, di, sel, crops, boxes, areas, centres, emb):
+        m = len(tracks)
+        pred = [tr.predict(t, p) for tr in tracks]
+        pc = np.array([q[0] for q in pred], dtype=np.float64).reshape(m, 2)
+        psize = np.array([q[1] for q in pred], dtype=np.float64)
+        shift = np.array([q[2] for q in pred], dtype=np.int64).reshape(m, 2)
+        gap = np.array([t - tr.last_frame for tr in tracks], dtype=np.float64)
+        dc = centres[di]
+        dist = np.sqrt(((dc[:, None, :] - pc[None, :, :]) ** 2).sum(-1))
+        valid = np.ones((len(di), m), dtype=bool)
+        if p.gate:
+            limit = psize * (p.gate_base + p.gate_growth * (gap - 1))
+            valid &= dist <= limit[None, :]
+        if p.gate_max_area_ratio > 0:
+            ta = np.array([tr.area for tr in tracks], dtype=np.float64)
+            r = areas[di][:, None] / ta[None, :]
+            valid &= (r <= p.gate_max_area_ratio) & (r >= 1.0 / p.gate_max_area_ratio)
+        tb = np.array([tr.box for tr in tracks], dtype=np.int64).reshape(m, 4)
+        ta_i = np.array([tr.area for tr in tracks], dtype=np.int64)
+        iou = A.pairwise_iou([crops[k] for k in di], boxes[di], areas[di],
+                             [tr.crop for tr in tracks], tb, ta_i, shift, candidates=valid)
+        sim = p.iou_weight * iou
+        dists = None
+        if emb is not None:
+            tem = [tr.embedding for tr in tracks]
+            if all(e is not None for e in tem):
+                dists = A.embedding_distance(emb[sel[di]], np.stack(tem))
+        sim = sim + p.emb_scale * (p.emb_offset - (0.0 if dists is None else dists))
+        if p.centre_weight:
+            sim = sim - p.centre_weight * dist / np.maximum(psize, 1.0)[None, :]
+        valid &= sim > p.threshold
+        if p.min_iou > 0:
+            valid &= iou >= p.min_iou
+        return A.solve(sim, valid)
+
+    @staticmethod
+    def _overlapping(out_idx, sel, crops, boxes, areas) -> bool:
+        pos = {int(s): k for k, s in enumerate(sel)}
+        ks = [pos[int(i)] for i in out_idx]
+        if len(ks) < 2:
+            return False
+        b = boxes[ks]
+        iou = A.pairwise_iou([crops[k] for k in ks], b, areas[ks], [crops[k] for k in ks], b, areas[ks])
+        np.fill_diagonal(iou, 0)
+        return bool((iou > 0).any())
