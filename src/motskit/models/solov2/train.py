@@ -1,0 +1,306 @@
+"""SOLOv2 training loop (`motskit train seg`).
+
+SGD (momentum 0.9, weight decay 1e-4), linear warmup then step decay (x gamma at each
+epoch in lr_steps), gradient clipping (max-norm 35), AMP on CUDA only, a checkpoint every
+epoch with everything needed to resume (model, optimizer, scheduler, scaler, epoch, RNG
+states), an inference checkpoint (model + config + class list + version), a CSV metrics
+log and a run record. Multi-process through torchrun: DistributedDataParallel with nccl on
+CUDA and gloo on CPU; rank 0 writes every file.
+
+Learning rate: the spec's COCO recipe is 0.01 for 16 images (linear scaling: 0.01 * B / 16
+for B images per step); the seed paper's 0.05 is for an unstated batch. `lr` here is the
+value actually used for the global batch (batch_size x world size); recipes say how they
+scaled it.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+import random
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+
+import motskit
+from motskit.config import from_dict, to_dict
+from motskit.models.solov2.config import SOLOv2Config, preset
+from motskit.models.solov2.dataset import COCOSegDataset, KittiMOTSSegDataset, collate
+from motskit.models.solov2.loss import LossConfig, SOLOv2Loss
+from motskit.models.solov2.targets import build_targets
+from motskit.models.solov2.transforms import AugmentConfig, train_transform
+from motskit.runinfo import write_run_record
+
+
+@dataclass
+class TrainSegConfig:
+    """Everything `motskit train seg` needs besides --data / --out."""
+
+    model_preset: str = "r34_light"
+    model: dict = field(default_factory=dict)       # SOLOv2Config overrides on the preset
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    # data
+    train_split: str | None = "train"   # seqmap name in the data root; None = all sequences
+    frame_stride: int = 1
+    coco_image_root: str = "images"      # COCO json: image folder, relative to the json's folder
+    coco_categories: str = "kins"        # 'kins' or 'coco' category map
+    num_workers: int = 0
+    # optimisation
+    epochs: int = 12
+    batch_size: int = 2                  # per process
+    lr: float = 0.00125                  # 0.01 x 2 / 16 (spec COCO recipe, linear scaling)
+    momentum: float = 0.9
+    weight_decay: float = 1e-4
+    warmup_iters: int = 500
+    warmup_ratio: float = 0.01
+    lr_steps: tuple[int, ...] = (8, 11)  # epochs after which lr *= lr_gamma
+    lr_gamma: float = 0.1
+    grad_clip: float = 35.0
+    amp: bool = True                     # used on CUDA only
+    seed: int = 0
+    log_every: int = 20
+    max_iters: int | None = None         # stop early (smoke tests)
+    num_threads: int | None = None       # torch CPU threads (None: leave as is)
+
+
+def model_config(cfg: TrainSegConfig) -> SOLOv2Config:
+    base = to_dict(preset(cfg.model_preset))
+    base.update(cfg.model)
+    return from_dict(SOLOv2Config, base, "model")
+
+
+def lr_factor(it: int, iters_per_epoch: int, cfg: TrainSegConfig) -> float:
+    """Multiplier of cfg.lr at iteration `it` (0-based): linear warmup from warmup_ratio,
+    times lr_gamma for every step epoch already passed."""
+    f = cfg.lr_gamma ** sum(it >= s * iters_per_epoch for s in cfg.lr_steps)
+    if it < cfg.warmup_iters:
+        f *= cfg.warmup_ratio + (1 - cfg.warmup_ratio) * it / cfg.warmup_iters
+    return f
+
+
+def normalise(images: torch.Tensor, sizes, mcfg: SOLOv2Config) -> torch.Tensor:
+    """uint8 (B, 3, H, W) RGB, padded -> float network input; padding is 0 after
+    normalisation (as in mmdet, which pads the normalised image)."""
+    x = images.float()
+    if mcfg.input_format == "BGR":
+        x = x.flip(1)
+    mean = torch.tensor(mcfg.pixel_mean, device=x.device).view(1, 3, 1, 1)
+    std = torch.tensor(mcfg.pixel_std, device=x.device).view(1, 3, 1, 1)
+    x = (x - mean) / std
+    valid = torch.zeros((x.shape[0], 1, *x.shape[2:]), device=x.device)
+    for k, (h, w) in enumerate(sizes):
+        valid[k, :, :h, :w] = 1
+    return x * valid
+
+
+def build_dataset(data, cfg: TrainSegConfig, split: str | None, transform):
+    data = Path(data)
+    if data.suffix == ".json":
+        return COCOSegDataset(data, data.parent / cfg.coco_image_root, cfg.coco_categories,
+                              transform=transform)
+    if not data.is_dir():
+        raise FileNotFoundError(f"{data}: no such dataset root (a KITTI MOTS layout folder or a COCO .json)")
+    return KittiMOTSSegDataset(data, split=split, transform=transform, frame_stride=cfg.frame_stride)
+
+
+def _dist_info():
+    if "RANK" in os.environ and "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1:
+        return int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"]), int(os.environ.get("LOCAL_RANK", 0))
+    return 0, 1, 0
+
+
+def _atomic_save(obj, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def inference_checkpoint(model: torch.nn.Module, mcfg: SOLOv2Config) -> dict:
+    """The checkpoint layout `load_segmenter` reads."""
+    return {"model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+            "config": to_dict(mcfg), "classes": list(mcfg.class_names),
+            "motskit_version": motskit.__version__}
+
+
+def _rng_state() -> dict:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate(),
+            "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None}
+
+
+def _set_rng_state(st: dict) -> None:
+    torch.set_rng_state(st["torch"])
+    np.random.set_state(st["numpy"])
+    random.setstate(st["python"])
+    if st.get("cuda") is not None and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(st["cuda"])
+
+
+def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", resume: bool = False,
+          progress: bool = True) -> dict:
+    """Train; returns {'checkpoint': path of the inference checkpoint, 'iterations', 'epochs',
+    'last': last logged losses}. Under torchrun every rank calls this."""
+    from motskit.models.solov2.model import SOLOv2  # the model engineer's module
+
+    out = Path(out)
+    rank, world, local_rank = _dist_info()
+    device = torch.device(device)
+    if device.type == "cuda" and world > 1:
+        device = torch.device("cuda", local_rank)
+        torch.cuda.set_device(device)
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+    seed = cfg.seed + rank
+    random.seed(seed); np.random.seed(seed); torch.manual_seed(seed)
+
+    mcfg = model_config(cfg)
+    dataset = build_dataset(data, cfg, cfg.train_split, train_transform(cfg.augment))
+    if len(dataset) == 0:
+        raise ValueError(f"{data}: the training split has no frames")
+    if world > 1:
+        sampler = DistributedSampler(dataset, num_replicas=world, rank=rank, shuffle=True, seed=cfg.seed,
+                                     drop_last=True)
+    else:
+        sampler = None
+    iters_per_epoch = (len(dataset) // world) // cfg.batch_size if world > 1 else len(dataset) // cfg.batch_size
+    iters_per_epoch = max(1, iters_per_epoch)
+
+    model = SOLOv2(mcfg).to(device)
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda it: lr_factor(it, iters_per_epoch, cfg))
+    use_amp = bool(cfg.amp and device.type == "cuda")
+    scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
+    criterion = SOLOv2Loss(cfg.loss)
+
+    start_epoch, it = 0, 0
+    state_path = out / "checkpoint_last.pt"
+    if resume:
+        if not state_path.exists():
+            raise FileNotFoundError(f"{state_path}: nothing to resume from")
+        st = torch.load(state_path, map_location="cpu", weights_only=False)
+        if st["train_config"] != to_dict(cfg):
+            raise ValueError(f"{state_path}: was written with another training config; "
+                             "resume with the same --config")
+        model.load_state_dict(st["model"])
+        opt.load_state_dict(st["optimizer"])
+        sched.load_state_dict(st["scheduler"])
+        scaler.load_state_dict(st["scaler"])
+        start_epoch, it = st["epoch"], st["iteration"]
+        _set_rng_state(st["rng"][rank] if rank < len(st["rng"]) else st["rng"][0])
+    ddp_model = torch.nn.parallel.DistributedDataParallel(
+        model, device_ids=[device.index] if device.type == "cuda" else None) if world > 1 else model
+
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        write_run_record(out, config={"train": to_dict(cfg), "model": to_dict(mcfg)}, seed=cfg.seed,
+                         extra={"data": str(data), "device": str(device), "world_size": world,
+                                "resume": resume, "frames": len(dataset)})
+    metrics_path = out / "metrics.csv"
+    fields = ["epoch", "iteration", "lr", "loss", "loss_cate", "loss_mask", "num_pos", "seconds"]
+    if rank == 0 and not (resume and metrics_path.exists()):
+        with open(metrics_path, "w", newline="") as f:
+            csv.writer(f).writerow(fields)
+
+    t0 = time.time()
+    last: dict = {}
+    stop = False
+    done = start_epoch
+    for epoch in range(start_epoch, cfg.epochs):
+        if sampler is not None:
+            sampler.set_epoch(epoch)
+            s = sampler
+        else:
+            s = RandomSampler(dataset, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
+        loader = DataLoader(dataset, batch_size=cfg.batch_size, sampler=s, collate_fn=collate,
+                            num_workers=cfg.num_workers, drop_last=True,
+                            generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch + 1))
+        ddp_model.train()
+        bar = loader
+        if progress and rank == 0:
+            from tqdm import tqdm
+            bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", leave=False, dynamic_ncols=True)
+        acc = {"loss": 0.0, "loss_cate": 0.0, "loss_mask": 0.0, "num_pos": 0, "n": 0}
+        for batch in bar:
+            x = normalise(batch["images"].to(device), batch["sizes"], mcfg)
+            targets = [build_targets(m.to(device), lab.to(device), mcfg.grids, mcfg.scale_ranges,
+                                     mcfg.num_classes, mcfg.sigma, mcfg.mask_stride)
+                       for m, lab in zip(batch["masks"], batch["labels"])]
+            with torch.autocast(device.type, dtype=torch.float16, enabled=use_amp):
+                o = ddp_model(x)
+            losses = criterion(o.cate_preds, o.kernel_preds, o.mask_feats, targets)
+            opt.zero_grad(set_to_none=True)
+            scaler.scale(losses["loss"]).backward()
+            scaler.unscale_(opt)
+            if cfg.grad_clip and cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            scaler.step(opt)
+            scaler.update()
+            sched.step()
+            it += 1
+            for k in ("loss", "loss_cate", "loss_mask"):
+                acc[k] += float(losses[k])
+            acc["num_pos"] += int(losses["num_pos"])
+            acc["n"] += 1
+            if not math.isfinite(float(losses["loss"])):
+                raise FloatingPointError(f"loss is {float(losses['loss'])} at iteration {it} (epoch {epoch + 1})")
+            if acc["n"] == cfg.log_every or it == cfg.max_iters:
+                last = _log(metrics_path, fields, epoch, it, opt, acc, t0, rank, bar)
+                acc = {k: 0 for k in acc}
+            if cfg.max_iters is not None and it >= cfg.max_iters:
+                stop = True
+                break
+        if acc["n"]:
+            last = _log(metrics_path, fields, epoch, it, opt, acc, t0, rank, bar)
+        if rank == 0:
+            _atomic_save({"model": model.state_dict(), "optimizer": opt.state_dict(),
+                          "scheduler": sched.state_dict(), "scaler": scaler.state_dict(),
+                          "epoch": epoch + 1, "iteration": it, "train_config": to_dict(cfg),
+                          "rng": _gather_rng(world), "motskit_version": motskit.__version__}, state_path)
+            _atomic_save(inference_checkpoint(model, mcfg), out / "model_final.pt")
+        elif world > 1:
+            _gather_rng(world)
+        done = epoch + 1
+        if stop:
+            break
+    if world > 1:
+        dist.barrier()
+    return {"checkpoint": out / "model_final.pt", "iterations": it, "epochs": done,
+            "last": last, "seconds": time.time() - t0}
+
+
+def _gather_rng(world: int) -> list:
+    """RNG states of every rank (rank 0 stores them all so each can resume its own)."""
+    st = _rng_state()
+    if world == 1:
+        return [st]
+    gathered = [None] * world
+    dist.all_gather_object(gathered, st)
+    return gathered
+
+
+def _log(path, fields, epoch, it, opt, acc, t0, rank, bar) -> dict:
+    n = max(acc["n"], 1)
+    row = {"epoch": epoch + 1, "iteration": it, "lr": opt.param_groups[0]["lr"],
+           "loss": acc["loss"] / n, "loss_cate": acc["loss_cate"] / n, "loss_mask": acc["loss_mask"] / n,
+           "num_pos": acc["num_pos"] / n, "seconds": round(time.time() - t0, 1)}
+    if rank == 0:
+        with open(path, "a", newline="") as f:
+            csv.writer(f).writerow([row[k] for k in fields])
+        if hasattr(bar, "set_postfix"):
+            bar.set_postfix(loss=f"{row['loss']:.3f}", cate=f"{row['loss_cate']:.3f}",
+                            mask=f"{row['loss_mask']:.3f}", lr=f"{row['lr']:.2g}")
+    return row
+
+
+__all__ = ["TrainSegConfig", "train", "model_config", "lr_factor", "normalise", "inference_checkpoint",
+           "build_dataset", "dataclasses"]
