@@ -38,6 +38,49 @@ def keep_ratio_size(h: int, w: int, scale: tuple[int, int]) -> tuple[int, int]:
     return int(h * f + 0.5), int(w * f + 0.5)
 
 
+def preprocess_images(images, cfg: SOLOv2Config, device="cpu", size: tuple[int, int] | None = None):
+    """BGR uint8 frames -> (normalised [B, 3, Hp, Wp] batch on `device`, metas).
+
+    images: one (H, W, 3) array, a list of them, or a uint8 tensor [B, H, W, 3] /
+    [H, W, 3]. Each frame is resized keeping its aspect ratio to `cfg.test_scale` (or to
+    `size`=(h, w) exactly), converted to the configured channel order, normalised and
+    zero-padded bottom/right to a multiple of 32. metas hold ori_shape, img_shape (resized)
+    and pad_shape per frame.
+    """
+    device = torch.device(device)
+    if isinstance(images, torch.Tensor):
+        images = list(images[None] if images.dim() == 3 else images)
+    elif isinstance(images, np.ndarray) and images.ndim == 3:
+        images = [images]
+    if len(images) == 0:
+        raise ValueError("no images to preprocess")
+    mean = torch.tensor(cfg.pixel_mean, device=device).view(1, 3, 1, 1)
+    std = torch.tensor(cfg.pixel_std, device=device).view(1, 3, 1, 1)
+    tensors, metas = [], []
+    for i, im in enumerate(images):
+        t = torch.as_tensor(np.ascontiguousarray(im) if isinstance(im, np.ndarray) else im)
+        if t.dim() != 3 or t.shape[2] != 3:
+            raise ValueError(f"image {i}: expected (H, W, 3) BGR, got shape {tuple(t.shape)}")
+        if t.dtype != torch.uint8:
+            raise ValueError(f"image {i}: expected uint8, got {t.dtype}")
+        h, w = t.shape[:2]
+        nh, nw = size if size is not None else keep_ratio_size(h, w, cfg.test_scale)
+        x = t.to(device).permute(2, 0, 1)[None].float()
+        if cfg.input_format == "RGB":
+            x = x.flip(1)
+        if (nh, nw) != (h, w):
+            x = F.interpolate(x, size=(nh, nw), mode="bilinear", align_corners=False)
+        tensors.append(((x - mean) / std)[0])
+        metas.append({"ori_shape": (h, w), "img_shape": (nh, nw)})
+    ph = max(-(-m["img_shape"][0] // 32) * 32 for m in metas)
+    pw = max(-(-m["img_shape"][1] // 32) * 32 for m in metas)
+    batch = torch.zeros((len(tensors), 3, ph, pw), device=device)
+    for b, x in enumerate(tensors):
+        batch[b, :, :x.shape[1], :x.shape[2]] = x
+        metas[b]["pad_shape"] = (ph, pw)
+    return batch, metas
+
+
 class SOLOv2(nn.Module):
     def __init__(self, config: SOLOv2Config | None = None):
         super().__init__()
@@ -49,8 +92,6 @@ class SOLOv2(nn.Module):
                                    cfg.tower_width, cfg.kernel_channels, cfg.gn_groups, cfg.cate_prior)
         self.mask_feat = MaskFeatureBranch(cfg.fpn_channels, cfg.mask_feat_width, cfg.kernel_channels,
                                            4, cfg.gn_groups)
-        self.register_buffer("pixel_mean", torch.tensor(cfg.pixel_mean).view(1, 3, 1, 1), persistent=False)
-        self.register_buffer("pixel_std", torch.tensor(cfg.pixel_std).view(1, 3, 1, 1), persistent=False)
 
     def forward(self, images: torch.Tensor) -> SOLOv2Output:
         """images: [B, 3, H, W] normalised, H and W divisible by 32."""
@@ -65,48 +106,20 @@ class SOLOv2(nn.Module):
         return next(self.parameters()).device
 
     def preprocess(self, images, device=None, size: tuple[int, int] | None = None):
-        """BGR uint8 frames -> (normalised [B, 3, Hp, Wp] batch on `device`, metas).
-
-        images: one (H, W, 3) array, a list of them, or a uint8 tensor [B, H, W, 3] /
-        [H, W, 3]. Each frame is resized keeping its aspect ratio to `config.test_scale`
-        (or to `size`=(h, w) exactly), converted to the configured channel order,
-        normalised and zero-padded bottom/right to a multiple of 32. metas hold
-        ori_shape, img_shape (resized) and pad_shape per frame.
-        """
-        device = torch.device(device) if device is not None else self.device
-        if isinstance(images, torch.Tensor):
-            images = list(images[None] if images.dim() == 3 else images)
-        elif isinstance(images, np.ndarray) and images.ndim == 3:
-            images = [images]
-        tensors, metas = [], []
-        for i, im in enumerate(images):
-            t = torch.as_tensor(np.ascontiguousarray(im) if isinstance(im, np.ndarray) else im)
-            if t.dim() != 3 or t.shape[2] != 3:
-                raise ValueError(f"image {i}: expected (H, W, 3) BGR, got shape {tuple(t.shape)}")
-            if t.dtype != torch.uint8:
-                raise ValueError(f"image {i}: expected uint8, got {t.dtype}")
-            h, w = t.shape[:2]
-            nh, nw = size if size is not None else keep_ratio_size(h, w, self.config.test_scale)
-            x = t.to(device).permute(2, 0, 1)[None].float()
-            if self.config.input_format == "RGB":
-                x = x.flip(1)
-            if (nh, nw) != (h, w):
-                x = F.interpolate(x, size=(nh, nw), mode="bilinear", align_corners=False)
-            x = (x - self.pixel_mean.to(device)) / self.pixel_std.to(device)
-            tensors.append(x[0])
-            metas.append({"ori_shape": (h, w), "img_shape": (nh, nw)})
-        ph = max(-(-m["img_shape"][0] // 32) * 32 for m in metas)
-        pw = max(-(-m["img_shape"][1] // 32) * 32 for m in metas)
-        batch = torch.zeros((len(tensors), 3, ph, pw), device=device)
-        for b, x in enumerate(tensors):
-            batch[b, :, :x.shape[1], :x.shape[2]] = x
-            metas[b]["pad_shape"] = (ph, pw)
-        return batch, metas
+        """BGR uint8 frame(s) -> (normalised /32-padded batch on `device`, metas); see
+        `preprocess_images`. device defaults to the model's."""
+        return preprocess_images(images, self.config, device if device is not None else self.device, size)
 
     @torch.no_grad()
     def predict(self, images, device=None, disjoint: bool = True) -> list[Detections]:
         """BGR uint8 frame(s) -> one Detections per frame (KITTI classes, scores, bitmaps at
-        the original size, disjoint for MOTS unless disjoint=False)."""
+        the original size, disjoint for MOTS unless disjoint=False). device: where to run;
+        must be the model's device (move the model with `.to(device)`)."""
+        if device is not None and torch.device(device) != self.device:
+            dev = torch.device(device)
+            if not (dev.type == self.device.type and dev.index is None):
+                raise ValueError(f"model is on {self.device}, asked to predict on {dev}; "
+                                 "call model.to(device) first")
         was_training = self.training
         self.eval()
         try:
