@@ -188,9 +188,11 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
         if not state_path.exists():
             raise FileNotFoundError(f"{state_path}: nothing to resume from")
         st = torch.load(state_path, map_location="cpu", weights_only=False)
-        if st["train_config"] != to_dict(cfg):
+        def same(d):  # the length of the run may change on resume, nothing else
+            return {k: v for k, v in d.items() if k not in ("epochs", "max_iters")}
+        if same(st["train_config"]) != same(to_dict(cfg)):
             raise ValueError(f"{state_path}: was written with another training config; "
-                             "resume with the same --config")
+                             "resume with the same --config (only epochs may differ)")
         model.load_state_dict(st["model"])
         opt.load_state_dict(st["optimizer"])
         sched.load_state_dict(st["scheduler"])
@@ -248,7 +250,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
             sched.step()
             it += 1
             for k in ("loss", "loss_cate", "loss_mask"):
-                acc[k] += float(losses[k])
+                acc[k] += float(losses[k].detach())
             acc["num_pos"] += int(losses["num_pos"])
             acc["n"] += 1
             if not math.isfinite(float(losses["loss"])):

@@ -1,0 +1,32 @@
+"""`motskit train seg`: train the SOLOv2 segmenter (see motskit.models.solov2.train)."""
+
+from __future__ import annotations
+
+
+def register(tsub) -> None:
+    p = tsub.add_parser("seg", help="train the SOLOv2 segmenter")
+    p.add_argument("--data", required=True,
+                   help="dataset root in the KITTI MOTS layout (also `motskit synth` output) or a COCO/KINS .json")
+    p.add_argument("--config", default=None, help="training recipe YAML (configs/train_seg_*.yaml)")
+    p.add_argument("--out", required=True, help="output folder (checkpoints, metrics.csv, run.json)")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint_last.pt")
+    p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 ... (torchrun: one GPU per rank)")
+    p.add_argument("--epochs", type=int, default=None, help="override the recipe's epochs")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from motskit.config import load
+    from motskit.models.solov2.train import TrainSegConfig, train
+
+    overrides = {"epochs": args.epochs} if args.epochs is not None else None
+    cfg = load(TrainSegConfig, args.config, overrides)
+    res = train(cfg, args.data, args.out, device=args.device, resume=args.resume,
+                progress=not args.no_progress)
+    last = res["last"]
+    print(f"trained {res['epochs']} epochs, {res['iterations']} iterations in {res['seconds']:.0f} s; "
+          f"last loss {last.get('loss', float('nan')):.4f} (cate {last.get('loss_cate', float('nan')):.4f}, "
+          f"mask {last.get('loss_mask', float('nan')):.4f})")
+    print(f"checkpoint: {res['checkpoint']}")
+    return 0

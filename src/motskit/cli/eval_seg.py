@@ -1,0 +1,63 @@
+"""`motskit eval-seg`: COCO mask AP / AP50 / AP75 of a SOLOv2 checkpoint on a KITTI MOTS
+layout split (e.g. the val.seqmap of `motskit synth` output). The last line printed is
+`AP50: <value>` (0 to 1)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("eval-seg", help="COCO mask AP of a segmenter checkpoint on a KITTI MOTS split")
+    p.add_argument("--weights", required=True, help="motskit SOLOv2 checkpoint (.pt)")
+    p.add_argument("--data", required=True, help="dataset root in the KITTI MOTS layout")
+    p.add_argument("--split", default="val",
+                   help="seqmap name in the root (<split>.seqmap, evaluate_mots.seqmap.<split>) "
+                        "or 'all' (default: val)")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--batch-size", type=int, default=4)
+    p.add_argument("--frame-stride", type=int, default=1, help="evaluate every n-th frame")
+    p.add_argument("--test-size", default=None, metavar="LONGxSHORT",
+                   help="override the checkpoint's test_scale, e.g. 640x192")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import torch
+
+    from motskit.models.solov2.checkpoint import load_segmenter
+    from motskit.models.solov2.evaluate import evaluate_segmenter
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    overrides = None
+    if args.test_size:
+        try:
+            a, b = (int(v) for v in args.test_size.lower().split("x"))
+        except ValueError:
+            raise ValueError(f"--test-size must be LONGxSHORT, got {args.test_size!r}") from None
+        overrides = {"test_scale": [a, b]}
+    model = load_segmenter(args.weights, device=args.device, config_overrides=overrides)
+    res = evaluate_segmenter(model, args.data, None if args.split == "all" else args.split, args.device,
+                             args.batch_size, args.frame_stride, progress=True)
+    res["weights"] = str(args.weights)
+    res["data"] = str(args.data)
+    res["split"] = args.split
+    if args.json:
+        p = Path(args.json)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_name(p.name + ".tmp")
+        tmp.write_text(json.dumps(res, indent=2, default=lambda v: None if isinstance(v, float) and math.isnan(v) else str(v)))
+        os.replace(tmp, p)
+    print(f"frames: {res['frames']}  gt instances: {res['gt_instances']}  detections: {res['detections']}")
+    for name, v in res["AP50_per_class"].items():
+        print(f"AP50[{name}]: {v:.4f}")
+    print(f"AP: {res['AP']:.4f}")
+    print(f"AP75: {res['AP75']:.4f}")
+    print(f"AP50: {res['AP50']:.4f}")
+    return 0
