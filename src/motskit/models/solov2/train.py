@@ -146,7 +146,8 @@ def _set_rng_state(st: dict) -> None:
 def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", resume: bool = False,
           progress: bool = True) -> dict:
     """Train; returns {'checkpoint': path of the inference checkpoint, 'iterations', 'epochs',
-    'last': last logged losses}. Under torchrun every rank calls this."""
+    'last': last logged losses, 'seconds', 'model': the trained module}. Under torchrun every
+    rank calls this."""
     from motskit.models.solov2.model import SOLOv2  # the model engineer's module
 
     out = Path(out)
@@ -277,7 +278,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
     if world > 1:
         dist.barrier()
     return {"checkpoint": out / "model_final.pt", "iterations": it, "epochs": done,
-            "last": last, "seconds": time.time() - t0}
+            "last": last, "seconds": time.time() - t0, "model": model}
 
 
 def _gather_rng(world: int) -> list:

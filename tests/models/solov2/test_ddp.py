@@ -1,0 +1,57 @@
+"""DDP smoke test: `torchrun` with two CPU processes (gloo) trains the tiny model; every
+rank ends with the same weights (gradients were averaged), different from the start, and
+rank 0 wrote the checkpoint."""
+
+import subprocess
+import sys
+
+import torch
+
+SCRIPT = r'''
+import sys, torch
+torch.set_num_threads(1)
+from motskit.models.solov2.train import TrainSegConfig, train
+from motskit.models.solov2.transforms import AugmentConfig
+import torch.distributed as dist
+root, out = sys.argv[1], sys.argv[2]
+cfg = TrainSegConfig(model_preset="tiny", augment=AugmentConfig(short_sizes=(64,), max_long=96),
+                     batch_size=1, epochs=1, lr=0.02, warmup_iters=1, log_every=1, seed=5)
+res = train(cfg, root, out, progress=False)
+rank = dist.get_rank()
+torch.save({k: v.detach().clone() for k, v in res["model"].state_dict().items()}, f"{out}/rank{rank}.pt")
+dist.barrier()
+dist.destroy_process_group()
+'''
+
+
+def test_torchrun_two_cpu_processes(toy_kitti, tmp_path):
+    root = toy_kitti(seqs={"0000": 4}, splits={"train": ["0000"]})
+    script = tmp_path / "ddp.py"
+    script.write_text(SCRIPT)
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2", str(script),
+         str(root), str(out)],
+        capture_output=True, text=True, timeout=240,
+        env={**__import__("os").environ, "OMP_NUM_THREADS": "1"},
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    a = torch.load(out / "rank0.pt", weights_only=True)
+    b = torch.load(out / "rank1.pt", weights_only=True)
+    ck = torch.load(out / "model_final.pt", weights_only=True)
+    torch.manual_seed(0)
+    from motskit.models.solov2.config import preset
+    from motskit.models.solov2.model import SOLOv2
+    net = SOLOv2(preset("tiny"))
+    init = net.state_dict()
+    params = {n for n, _ in net.named_parameters()}  # BN running stats stay per rank
+    changed = 0
+    for k, v in a.items():
+        if k in params:
+            assert torch.allclose(v, b[k], atol=1e-6), k
+            changed += int(not torch.equal(v, init[k]))
+        assert torch.equal(v, ck["model"][k]), k
+    assert changed > 10
+    # 4 frames / 2 ranks / batch 1 = 2 iterations
+    rows = (out / "metrics.csv").read_text().strip().splitlines()
+    assert len(rows) == 3
