@@ -2,8 +2,8 @@
 
 pycocotools decodes a counts string whose runs do not sum to h*w into garbage (or past
 its buffer), so files are checked first. The check parses all strings of a file at once
-with numpy: LEB128-like 5-bit groups, sign extension, and the delta coding of runs
-(x_i += x_{i-2} for i > 2).
+with numpy, following pycocotools' rleFrString: 5-bit groups (0x20 = more follows, 0x10 in
+the last char = negative), and the delta coding of runs (r_m = x_m + r_{m-2} for m > 2).
 """
 
 from __future__ import annotations
@@ -16,57 +16,48 @@ def rle_totals(counts: list[str]) -> tuple[np.ndarray, np.ndarray]:
     n = len(counts)
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, bool)
-    lens = np.fromiter((len(s) for s in counts), dtype=np.int64, count=n)
-    buf = np.frombuffer("".join(counts).encode("latin-1"), dtype=np.uint8).astype(np.int64)
-    string_of_char = np.repeat(np.arange(n), lens)
+    counts = [c.decode("latin-1") if isinstance(c, bytes) else c for c in counts]
+    lens = np.fromiter(map(len, counts), dtype=np.int64, count=n)
     ok = np.ones(n, dtype=bool)
-    if len(buf) == 0:
-        return np.zeros(n, np.int64), ok
-    bad_char = (buf < 48) | (buf > 111)
-    if bad_char.any():
-        ok[np.unique(string_of_char[bad_char])] = False
-    c = buf - 48
-    more = (c & 0x20) != 0
-    # A group ends where `more` is 0; a string must end at a group end.
-    ends = ~more
-    str_end = np.cumsum(lens) - 1
-    valid_len = lens > 0
-    bad_tail = np.zeros(n, bool)
-    bad_tail[valid_len] = more[str_end[valid_len]]
-    ok &= ~bad_tail
-    ends[str_end[valid_len]] = True  # force group ends at string ends for parsing
-    group = np.concatenate([[0], np.cumsum(ends)[:-1]])
-    starts = np.concatenate([[True], ends[:-1]])
-    pos_in_group = np.arange(len(c)) - np.maximum.accumulate(np.where(starts, np.arange(len(c)), 0))
-    vals = (c & 0x1F) << (5 * pos_in_group)
-    ng = int(group[-1]) + 1
-    x = np.bincount(group, weights=vals, minlength=ng).astype(np.int64)
-    # Sign extension from the last char of each group.
-    last_pos = pos_in_group[ends]
-    last_c = c[ends]
-    neg = (last_c & 0x10) != 0
-    x = np.where(neg, x - (np.int64(1) << (5 * (last_pos + 1))), x)
-    group_string = string_of_char[ends]
-    first_group = np.searchsorted(group_string, np.arange(n))
-    idx = np.arange(ng) - first_group[group_string]
-    # Delta coding: for i > 2, x_i += x_{i-2}; chains per (string, parity) from i=1 / i=2.
-    chained = idx >= 1
-    key = group_string * 2 + (idx & 1)
-    sel = np.nonzero(chained)[0]
-    xs = x[sel]
-    k = key[sel]
-    # sel is sorted by group index, but keys interleave parities; sort stably by key.
-    order = np.argsort(k, kind="stable")
-    ks = k[order]
-    cs = np.cumsum(xs[order])
-    seg_start = np.concatenate([[True], ks[1:] != ks[:-1]]) if len(ks) else np.zeros(0, bool)
-    seg_first = np.maximum.accumulate(np.where(seg_start, np.arange(len(ks)), 0))
-    base = np.where(seg_first > 0, cs[seg_first - 1], 0) if len(ks) else cs
-    runs = np.empty_like(xs)
-    runs[order] = cs - base
-    full = x.copy()
-    full[sel] = runs
-    if (full < 0).any():
-        ok[np.unique(group_string[full < 0])] = False
-    totals = np.bincount(group_string, weights=full, minlength=n).astype(np.int64)
+    totals = np.zeros(n, np.int64)
+    joined = "".join(counts).encode("latin-1", errors="replace")
+    if not joined:
+        return totals, ok
+    buf = np.frombuffer(joined, dtype=np.uint8)
+    cum = np.cumsum(lens)
+    bad = np.flatnonzero((buf < 48) | (buf > 111))
+    if len(bad):
+        ok[np.searchsorted(cum, bad, side="right")] = False
+    c = buf - np.uint8(48)  # wraps for bad chars; those strings are already flagged
+    ends = (c & 0x20) == 0
+    nonempty = lens > 0
+    str_end = cum[nonempty] - 1
+    ok[np.flatnonzero(nonempty)[~ends[str_end]]] = False  # string ends inside a group
+    ends[str_end] = True  # parse up to the string end regardless
+    end_idx = np.flatnonzero(ends)
+    ng = len(end_idx)
+    start_idx = np.empty(ng, np.int64)
+    start_idx[0] = 0
+    start_idx[1:] = end_idx[:-1] + 1
+    glen = end_idx - start_idx + 1
+    low = (c & 0x1F).astype(np.int64)
+    x = low[start_idx]
+    for k in range(1, int(glen.max())):
+        m = np.flatnonzero(glen > k)
+        x[m] |= low[start_idx[m] + k] << (5 * k)
+    neg = (c[end_idx] & 0x10) != 0
+    x[neg] -= np.int64(1) << (5 * glen[neg])
+    gs = np.searchsorted(cum, end_idx, side="right")  # string of each group (sorted)
+    first = np.searchsorted(gs, np.arange(n))
+    idx = np.arange(ng) - first[gs]
+    odd = (idx & 1) == 1
+    even = ~odd & (idx >= 2)
+    co = np.cumsum(np.where(odd, x, 0))
+    ce = np.cumsum(np.where(even, x, 0))
+    co0 = np.concatenate([[0], co])[first[gs]]
+    ce0 = np.concatenate([[0], ce])[first[gs]]
+    runs = np.where(odd, co - co0, np.where(even, ce - ce0, x))
+    if (runs < 0).any():
+        ok[np.unique(gs[runs < 0])] = False
+    totals = np.bincount(gs, weights=runs, minlength=n).astype(np.int64)
     return totals, ok
