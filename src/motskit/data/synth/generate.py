@@ -1,0 +1,155 @@
+"""Write a synthetic dataset in the KITTI MOTS layout.
+
+    <out>/training/image_02/<seq>/<frame:06d>.png   BGR frames
+    <out>/instances/<seq>/<frame:06d>.png           16-bit id maps (class*1000+n, 10000 ignore)
+    <out>/instances_txt/<seq>.txt                   KITTI MOTS txt (frame id class h w rle)
+    <out>/train.seqmap, val.seqmap, fulltrain.seqmap
+    <out>/events.json                               scripted occlusions / crossings with GT ids
+    <out>/run.json                                  run record (config, seed, versions, time)
+
+Everything but run.json is byte-identical for the same config (seed included).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from motskit.config import to_dict
+from motskit.data.classes import CAR, PEDESTRIAN
+from motskit.data.kitti_mots import format_lines, write_seqmap
+from motskit.data.synth import textures as tx
+from motskit.data.synth.config import SynthConfig
+from motskit.data.synth.scene import Annotator, Planner, Renderer
+from motskit.runinfo import write_run_record
+
+
+def sequence_names(cfg: SynthConfig) -> list[str]:
+    return [f"{i:04d}" for i in range(cfg.sequences)]
+
+
+class SequenceRun:
+    """Plans sequence `index` of `cfg` from its own generator (seed, index) and renders
+    frames in order (the id assignment needs frames in order)."""
+
+    def __init__(self, cfg: SynthConfig, index: int):
+        self.cfg = cfg
+        self.rng = np.random.default_rng([int(cfg.seed), int(index)])
+        self.scenario = cfg.scenario_of(index)
+        self.plan = Planner(cfg, self.rng, self.scenario).plan()
+        if cfg.backgrounds:
+            bg = tx.load_background(cfg.backgrounds, self.rng, cfg.width, cfg.height)
+        else:
+            bg = tx.street_background(self.rng, self.plan.cam, self.plan.road)
+        self.renderer = Renderer(self.plan, bg)
+        self.annot = Annotator(self.plan)
+        self._next = 0
+
+    def frame(self, t: int):
+        if t != self._next:
+            raise ValueError(f"frames must be rendered in order (expected {self._next}, got {t})")
+        self._next += 1
+        img, idm, heights = self.renderer.frame(t)
+        final, det = self.annot(idm, heights)
+        return img, final, det
+
+    def events(self) -> list[dict]:
+        out = []
+        for e in self.plan.events:
+            e = dict(e)
+            if "actor" in e:
+                e["id"] = self.annot.gt_ids.get(e.pop("actor"))
+            if "actors" in e:
+                e["ids"] = [self.annot.gt_ids.get(a) for a in e.pop("actors")]
+            out.append(e)
+        return out
+
+
+def _write_sequence(root: Path, cfg: SynthConfig, index: int, name: str, pbar=None) -> dict:
+    run = SequenceRun(cfg, index)
+    img_dir = root / "training" / "image_02" / name
+    png_dir = root / "instances" / name
+    img_dir.mkdir(parents=True, exist_ok=True)
+    png_dir.mkdir(parents=True, exist_ok=True)
+    params = [cv2.IMWRITE_PNG_COMPRESSION, int(cfg.png_compression)]
+    lines: list[str] = []
+    n_masks = {CAR: 0, PEDESTRIAN: 0, 10: 0}
+    for t in range(cfg.frames):
+        img, final, det = run.frame(t)
+        if not cv2.imwrite(str(img_dir / f"{t:06d}.png"), img, params):
+            raise OSError(f"cannot write {img_dir / f'{t:06d}.png'}")
+        if not cv2.imwrite(str(png_dir / f"{t:06d}.png"), final, params):
+            raise OSError(f"cannot write {png_dir / f'{t:06d}.png'}")
+        if len(det):
+            lines.extend(format_lines(t, det))
+            for c in det.classes:
+                n_masks[int(c)] += 1
+        if pbar is not None:
+            pbar.update(1)
+    txt = root / "instances_txt" / f"{name}.txt"
+    txt.parent.mkdir(parents=True, exist_ok=True)
+    txt.write_text("".join(s + "\n" for s in lines), encoding="ascii")
+    ids = sorted(run.annot.gt_ids.values())
+    return dict(
+        scenario=run.scenario,
+        frames=cfg.frames,
+        tracks={"car": sum(i // 1000 == CAR for i in ids), "pedestrian": sum(i // 1000 == PEDESTRIAN for i in ids)},
+        masks={"car": n_masks[CAR], "pedestrian": n_masks[PEDESTRIAN], "ignore_frames": n_masks[10]},
+        events=run.events(),
+    )
+
+
+def generate(out_dir, config: SynthConfig, progress: bool = True, overwrite: bool = False) -> list[str]:
+    """Generate `config.sequences` sequences into `out_dir` (KITTI MOTS layout, see the
+    module docstring) and return the sequence names. The data is written to a temporary
+    sibling folder and renamed into place when complete. An existing non-empty `out_dir`
+    is an error unless `overwrite`."""
+    cfg = config
+    out = Path(out_dir)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        if not overwrite:
+            raise ValueError(f"{out}: output folder exists and is not empty (use overwrite)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    names = sequence_names(cfg)
+    pbar = None
+    if progress:
+        from tqdm import tqdm
+
+        pbar = tqdm(total=cfg.sequences * cfg.frames, desc="synth", unit="frame")
+    try:
+        info = {}
+        for i, name in enumerate(names):
+            info[name] = _write_sequence(tmp, cfg, i, name, pbar)
+        val = set(cfg.val_sequences())
+        lengths = {n: cfg.frames for n in names}
+        write_seqmap(tmp / "train.seqmap", {n: cfg.frames for i, n in enumerate(names) if i not in val})
+        write_seqmap(tmp / "val.seqmap", {n: cfg.frames for i, n in enumerate(names) if i in val})
+        write_seqmap(tmp / "fulltrain.seqmap", lengths)
+        events = {n: info[n].pop("events") for n in names}
+        (tmp / "events.json").write_text(json.dumps(events, indent=1, sort_keys=True))
+        write_run_record(tmp, config=to_dict(cfg), seed=cfg.seed,
+                         extra={"kind": "motskit synth", "sequences": info,
+                                "splits": {"train": [n for i, n in enumerate(names) if i not in val],
+                                           "val": [names[i] for i in sorted(val)]}})
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    finally:
+        if pbar is not None:
+            pbar.close()
+    if out.exists():
+        if out.is_dir():
+            shutil.rmtree(out)
+        else:
+            out.unlink()
+    os.replace(tmp, out)
+    return names

@@ -1,0 +1,657 @@
+"""Scene planning and rendering of one synthetic sequence.
+
+World: a street seen from a car standing in its lane (KITTI rig: camera 1.65 m above the
+road). X is lateral (metres, + right), Z depth (metres ahead); everything stands on the
+ground plane, so an object at depth Z has its foot row at horizon + f*1.65/Z and is f/Z
+pixels per metre tall: perspective comes from the geometry. Traffic streams (oncoming
+cars, cars ahead, parked cars, cross traffic, pedestrians crossing, walking along and
+standing on the sidewalks) are planned for the whole sequence up front, plus scripted
+events: objects that pass fully behind a static occluder and come back, objects that
+cross each other, and (scenario "crossing") look-alike pairs that pass or swap.
+
+Rendering paints far to near (background, shadows, then actors and occluders sorted by
+depth); the instance map is the z-buffer, so masks are disjoint by construction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from motskit.data.classes import CAR, IGNORE, PEDESTRIAN
+from motskit.data.containers import Detections
+from motskit.data.kitti_mots import IGNORE_ID
+from motskit.data.synth import shapes as sh
+from motskit.data.synth import textures as tx
+from motskit.data.synth.config import SynthConfig
+
+Z_MIN = 2.5  # nearer than this an actor is not drawn (it has left the view)
+SIDE_R, SIDE_L, REAR, FRONT = 0, 1, 2, 3
+
+
+@dataclass
+class Camera:
+    width: int
+    height: int
+    f: float
+    cx: float
+    horizon_y: float
+    cam_h: float = 1.65
+
+    @classmethod
+    def for_config(cls, cfg: SynthConfig) -> "Camera":
+        f = min(0.58 * cfg.width, 1.95 * cfg.height)
+        return cls(cfg.width, cfg.height, f, cfg.width / 2.0, cfg.horizon * cfg.height)
+
+    def foot(self, X, Z):
+        """Image (x, y) of ground point (X, Z)."""
+        return self.cx + self.f * X / Z, self.horizon_y + self.f * self.cam_h / Z
+
+    def x_to_world(self, x, Z):
+        return (x - self.cx) * Z / self.f
+
+    def half_width_m(self, Z):
+        """Half the visible width (metres) at depth Z."""
+        return self.cx * Z / self.f
+
+
+@dataclass
+class Road:
+    left_edge: float = -8.75
+    right_edge: float = 5.25
+    sidewalk: float = 3.0
+    dashed: tuple = (-5.25, 1.75)
+    centre: float = -1.75
+    facade_x: float = 25.0
+    skyline_z: float = 220.0
+    crossing_z: float | None = None
+
+
+@dataclass
+class Actor:
+    """One annotated object: class, shape, appearance and its planned path (NaN = absent)."""
+
+    cls: int
+    params: dict
+    X: np.ndarray
+    Z: np.ndarray
+    view: np.ndarray
+    walking: bool
+    lut: np.ndarray
+    sheet: np.ndarray
+    legs_sheet: np.ndarray | None
+    gain: np.ndarray
+    tag: str
+    phase: np.ndarray = field(default=None)
+    hue: float = 0.0
+    pattern: str = ""
+
+
+@dataclass
+class Occluder:
+    kind: str
+    X: float
+    Z: float
+    w: float
+    h: float
+    colour: np.ndarray = None  # pre-rendered sprite
+    mask: np.ndarray = None
+    x0: int = 0
+    y0: int = 0
+
+
+# ---- appearance -------------------------------------------------------------------------
+
+
+def _appearance(rng, cls: int, avoid_hue: float | None = None, avoid_pattern: str | None = None):
+    kind = "car" if cls == CAR else "ped"
+    pal, hue = tx.random_palette(rng, kind, avoid_hue)
+    lut = np.zeros((sh.N_LABELS, 3), np.float32)
+    lut[sh.GLASS] = tx.hsv_bgr(rng.uniform(190, 230), rng.uniform(0.1, 0.4), rng.uniform(0.12, 0.35))
+    lut[sh.TYRE] = (22, 22, 24)
+    lut[sh.RIM] = np.full(3, rng.uniform(90, 190))
+    lut[sh.HEADLIGHT] = (200, 230, 240)
+    lut[sh.TAIL] = (30, 30, 190)
+    lut[sh.PLATE] = (215, 215, 210) if rng.random() < 0.7 else (60, 200, 230)
+    lut[sh.DARK] = (30, 30, 32)
+    lut[sh.TRIM] = pal[0] * 0.6 if rng.random() < 0.5 else np.array((35, 35, 38))
+    lut[sh.SKIN] = tx.SKIN[rng.integers(len(tx.SKIN))] + rng.normal(0, 6, 3)
+    lut[sh.HAIR] = tx.HAIR[rng.integers(len(tx.HAIR))] + rng.normal(0, 5, 3)
+    lut[sh.SHOES] = tx.hsv_bgr(rng.uniform(0, 360), rng.uniform(0, 0.5), rng.uniform(0.1, 0.6))
+    lut[sh.BAG] = pal[2] * 0.8
+    lut[sh.BODY] = pal[0]
+    pattern = None
+    if avoid_pattern is not None:
+        choices = [p for p in tx.PATTERNS if p != avoid_pattern and p != "solid"]
+        pattern = str(rng.choice(choices))
+    if cls == CAR:
+        sheet, pattern = tx.pattern_sheet(rng, 24, 64, pal, pattern, plain_prob=0.55)
+        legs = None
+    else:
+        sheet, pattern = tx.pattern_sheet(rng, 32, 20, pal, pattern)
+        legs_pal = np.stack([tx.hsv_bgr(rng.uniform(0, 360), rng.uniform(0, 0.6), rng.uniform(0.1, 0.6)),
+                             pal[1], pal[2]])
+        legs, _ = tx.pattern_sheet(rng, 32, 12, legs_pal, None, plain_prob=0.7)
+        lut[sh.LEGS] = legs_pal[0]
+    return lut.clip(0, 255), sheet, legs, hue, pattern
+
+
+def _gain(rng, T, amp):
+    t = np.arange(T)
+    per = rng.uniform(25, 80)
+    return (1.0 + amp * np.sin(2 * np.pi * t / per + rng.uniform(0, 2 * np.pi))
+            + 0.3 * amp * np.sin(2 * np.pi * t / (per * 0.37) + rng.uniform(0, 2 * np.pi))).astype(np.float32)
+
+
+# ---- planning ---------------------------------------------------------------------------
+
+
+class Planner:
+    """Plans all actors and occluders of one sequence from its own generator."""
+
+    def __init__(self, cfg: SynthConfig, rng: np.random.Generator, scenario: str):
+        self.cfg = cfg
+        self.rng = rng
+        self.scenario = scenario
+        self.cam = Camera.for_config(cfg)
+        self.T = cfg.frames
+        self.fps = cfg.fps
+        zc = float(rng.uniform(16, 32)) if rng.random() < 0.7 else None
+        self.road = Road(crossing_z=zc)
+        self.actors: list[Actor] = []
+        self.occluders: list[Occluder] = []
+        self.events: list[dict] = []
+        self.car_frac = float(np.clip(rng.beta(4 * cfg.car_fraction + 0.5, 4 * (1 - cfg.car_fraction) + 0.5), 0, 1)) \
+            if 0 < cfg.car_fraction < 1 else cfg.car_fraction
+        self.min_h = cfg.min_height_frac * cfg.height
+
+    # -- actor construction
+    def _new_actor(self, cls, X, Z, tag, params=None, appearance=None, walking=True, view=None):
+        rng = self.rng
+        if params is None:
+            params = sh.car_params(rng) if cls == CAR else sh.ped_params(rng)
+        lut, sheet, legs, hue, pattern = appearance or _appearance(rng, cls)
+        X = np.asarray(X, np.float64)
+        Z = np.asarray(Z, np.float64)
+        if view is None:
+            vx = np.gradient(np.nan_to_num(X)) if self.T > 1 else np.zeros(self.T)
+            vz = np.gradient(np.nan_to_num(Z)) if self.T > 1 else np.zeros(self.T)
+            lateral = np.abs(vx) >= np.abs(vz)
+            view = np.where(lateral, np.where(vx >= 0, SIDE_R, SIDE_L), np.where(vz > 0, REAR, FRONT))
+            still = (np.abs(vx) < 1e-6) & (np.abs(vz) < 1e-6)
+            view = np.where(still, REAR if rng.random() < 0.5 else FRONT, view)
+            # hold the side view through a reversal instead of flashing an end view
+        view = np.asarray(view, np.int8)
+        step = np.hypot(np.gradient(np.nan_to_num(X)), np.gradient(np.nan_to_num(Z))) if self.T > 1 else np.zeros(self.T)
+        stride_m = 0.75 * params.get("height", 1.7)
+        phase = rng.uniform(0, 2 * np.pi) + np.cumsum(step) / stride_m * np.pi
+        a = Actor(cls, params, X, Z, view, walking, lut, sheet, legs,
+                  _gain(rng, self.T, self.cfg.lighting_jitter), tag, phase, hue, pattern)
+        if self._visible_somewhere(a):
+            self.actors.append(a)
+            return a
+        return None
+
+    def _dims(self, a: Actor, view):
+        """(box width m, height m) for a view."""
+        p = a.params
+        if a.cls == CAR:
+            return (p["length"] if view in (SIDE_R, SIDE_L) else p["width"]), p["height"]
+        return (0.5 if view in (SIDE_R, SIDE_L) else 0.36) * p["height"], p["height"]
+
+    def _visible_somewhere(self, a: Actor) -> bool:
+        ok = np.isfinite(a.X) & np.isfinite(a.Z) & (a.Z > Z_MIN)
+        if not ok.any():
+            return False
+        t = np.nonzero(ok)[0]
+        Z, X = a.Z[t], a.X[t]
+        wm = np.array([self._dims(a, v)[0] for v in a.view[t]])
+        x, _ = self.cam.foot(X, Z)
+        half = 0.5 * wm * self.cam.f / Z
+        return bool(np.any((x + half > 0) & (x - half < self.cam.width)))
+
+    def _speed(self, cls, lo_hi_car=(6, 13), lo_hi_ped=(0.8, 1.9)):
+        lo, hi = lo_hi_car if cls == CAR else lo_hi_ped
+        return float(self.rng.uniform(lo, hi)) * self.cfg.speed_scale
+
+    def _cls(self):
+        return CAR if self.rng.random() < self.car_frac else PEDESTRIAN
+
+    def _arrivals(self, rate, t_lo, min_gap=0.0):
+        """Poisson arrival frames in [t_lo, T), at least `min_gap` frames apart."""
+        rate = rate * self.cfg.density
+        span = self.T - t_lo
+        n = self.rng.poisson(max(rate * span, 0.0))
+        ts = np.sort(self.rng.uniform(t_lo, self.T, n))
+        out = []
+        for t in ts:
+            if not out or t - out[-1] >= min_gap:
+                out.append(t)
+        return np.asarray(out)
+
+    def _lin(self, t0, X0, Z0, vx, vz, wobble=0.0, lim=None):
+        """Positions over frames 0..T-1 of a mover at (X0, Z0) at frame t0 with velocity
+        (m/s); a smooth speed modulation `wobble`; absent outside `lim(X, Z)` and before t0."""
+        t = np.arange(self.T, dtype=np.float64)
+        tau = (t - t0) / self.fps
+        if wobble:
+            per = self.rng.uniform(3, 8)
+            ph = self.rng.uniform(0, 2 * np.pi)
+            tau = tau + wobble * per / (2 * np.pi) * (np.sin(2 * np.pi * tau / per + ph) - np.sin(ph))
+        X = X0 + vx * tau
+        Z = Z0 + vz * tau
+        ok = t >= t0
+        if lim is not None:
+            ok &= lim(X, Z)
+        return np.where(ok, X, np.nan), np.where(ok, Z, np.nan)
+
+    def plan(self):
+        rng, cam, road, T = self.rng, self.cam, self.road, self.T
+        fps = self.fps
+        # oncoming cars (lanes -7, -3.5): from 95 m to the camera, one speed per lane
+        for lane in (-7.0, -3.5):
+            v = self._speed(CAR, (8, 15))
+            for t0 in self._arrivals(0.03, -95.0 / v * fps, min_gap=15):
+                X, Z = self._lin(t0, lane + rng.normal(0, 0.2), 95.0, 0.0, -v, 0.05,
+                                 lambda X, Z: Z > Z_MIN)
+                self._new_actor(CAR, X, Z, "oncoming", walking=False)
+        # a car ahead in the ego lane, its distance slowly changing
+        if rng.random() < 0.7 * min(1.0, self.cfg.density):
+            vrel = rng.uniform(-1.5, 2.5) * self.cfg.speed_scale
+            X, Z = self._lin(0.0, rng.normal(0, 0.15), rng.uniform(8, 30), 0.0, vrel, 0.3,
+                             lambda X, Z: (Z > 6) & (Z < 100))
+            self._new_actor(CAR, X, Z, "ahead", walking=False)
+        # parked cars (right parking strip) and standing pedestrians
+        n_park = rng.poisson(3.0 * self.cfg.density)
+        for z in np.sort(rng.uniform(6, 80, n_park)):
+            X = np.full(T, 4.35 + rng.normal(0, 0.1))
+            self._new_actor(CAR, X, np.full(T, z), "parked", walking=False,
+                            view=np.full(T, REAR if rng.random() < 0.8 else FRONT))
+        for _ in range(rng.poisson(1.0 * self.cfg.density)):
+            side = rng.choice([-1, 1])
+            xw = rng.uniform(road.right_edge + 0.5, road.right_edge + road.sidewalk - 0.3) if side > 0 \
+                else rng.uniform(road.left_edge - road.sidewalk + 0.3, road.left_edge - 0.5)
+            z = rng.uniform(6, 45)
+            X = xw + 0.05 * np.sin(np.arange(T) / rng.uniform(5, 15))
+            self._new_actor(PEDESTRIAN, X, np.full(T, z), "standing", walking=False,
+                            view=np.full(T, int(rng.choice([SIDE_R, SIDE_L, REAR, FRONT]))))
+        # cross traffic at the intersection
+        if road.crossing_z is not None:
+            for lane_dz, sgn in ((-1.75, 1), (1.75, -1)):
+                v = self._speed(CAR, (5, 12))
+                for t0 in self._arrivals(0.02, -90, min_gap=20):
+                    z = road.crossing_z + lane_dz + 2.5
+                    xs = -sgn * (cam.half_width_m(z) + 6)
+                    X, Z = self._lin(t0, xs, z, sgn * v, 0.0, 0.1, lambda X, Z: np.abs(X) < cam.half_width_m(Z) + 8)
+                    self._new_actor(CAR, X, Z, "cross_traffic", walking=False)
+        # pedestrians crossing the view laterally
+        for t0 in self._arrivals(0.02, -250):
+            z = rng.uniform(6, 30)
+            sgn = rng.choice([-1, 1])
+            v = self._speed(PEDESTRIAN)
+            xs = -sgn * (cam.half_width_m(z) + 1)
+            X, Z = self._lin(t0, xs, z, sgn * v, rng.normal(0, 0.1), 0.15,
+                             lambda X, Z: (np.abs(X) < cam.half_width_m(np.maximum(Z, 1)) + 2) & (Z > Z_MIN))
+            self._new_actor(PEDESTRIAN, X, Z, "ped_crossing")
+        # pedestrians walking along the sidewalks
+        for side in (-1, 1):
+            for t0 in self._arrivals(0.02, -300):
+                xw = rng.uniform(road.right_edge + 0.4, road.right_edge + road.sidewalk - 0.4) if side > 0 \
+                    else rng.uniform(road.left_edge - road.sidewalk + 0.4, road.left_edge - 0.4)
+                away = rng.random() < 0.5
+                v = self._speed(PEDESTRIAN)
+                z0 = Z_MIN + 0.5 if away else 60.0
+                X, Z = self._lin(t0, xw, z0, 0.0, v if away else -v, 0.15,
+                                 lambda X, Z: (Z > Z_MIN) & (Z < 62))
+                self._new_actor(PEDESTRIAN, X, Z, "ped_sidewalk")
+        self._plan_occluders()
+        for _ in range(self.cfg.crossings):
+            self._plan_crossing(lookalike=False)
+        if self.scenario == "crossing":
+            for i in range(self.cfg.crossing_pairs):
+                self._plan_crossing(lookalike=True, slot=(i, self.cfg.crossing_pairs))
+        if len(self.actors) > 60000:
+            raise ValueError(f"too many objects planned ({len(self.actors)}); lower density or frames")
+        return self
+
+    # -- scripted events
+    def _plan_occluders(self):
+        rng, cam, T = self.rng, self.cam, self.T
+        for i in range(self.cfg.max_occluders):
+            if rng.random() >= self.cfg.occluder_prob:
+                continue
+            u = rng.uniform(0.2, 0.8)
+            z = rng.uniform(8, 20)
+            X = cam.x_to_world(u * cam.width, z)
+            on_road = self.road.left_edge + 1.0 < X < self.road.right_edge - 0.2
+            large = i == 0 or rng.random() < 0.6
+            if on_road:
+                kind = "truck" if rng.random() < 0.5 else "truck_side"
+            elif large:
+                kind = str(rng.choice(["pillar", "wall", "truck_side"]))
+            else:
+                kind = str(rng.choice(["tree", "pole"]))
+            (w0, w1), (h0, h1) = sh.OCCLUDER_DIMS[kind]
+            occ = Occluder(kind, float(X), float(z), float(rng.uniform(w0, w1)), float(rng.uniform(h0, h1)))
+            self._render_occluder(occ)
+            self.occluders.append(occ)
+            if kind in sh.LARGE_OCCLUDERS:
+                self._plan_pass_behind(occ)
+
+    def _render_occluder(self, occ: Occluder):
+        rng, cam = self.rng, self.cam
+        s = cam.f / occ.Z
+        w, h = occ.w * s, occ.h * s
+        x, yb = cam.foot(occ.X, occ.Z)
+        pad = int(np.ceil(6.5 * w)) + 2 if occ.kind == "pole" else 2
+        x0, y0 = int(np.floor(x - w / 2)) - pad, int(np.floor(yb - h)) - 2
+        canvas = np.zeros((int(np.ceil(h)) + 4, int(np.ceil(w)) + 2 * pad + 1), np.uint8)
+        sh.draw_occluder(canvas, occ.kind, x - w / 2 - x0, yb - h - y0, w, h, rng)
+        lut = np.zeros((sh.N_LABELS, 3), np.float32)
+        if occ.kind == "tree":
+            pal = np.stack([tx.hsv_bgr(rng.uniform(80, 140), rng.uniform(0.4, 0.8), rng.uniform(0.25, 0.5)),
+                            tx.hsv_bgr(rng.uniform(70, 130), rng.uniform(0.4, 0.8), rng.uniform(0.15, 0.35)),
+                            tx.hsv_bgr(100, 0.5, 0.6)])
+            sheet, _ = tx.pattern_sheet(rng, 48, 48, pal, "blotch")
+            lut[sh.TRIM] = (50, 70, 95)
+        elif occ.kind == "pole":
+            sheet = None
+            lut[sh.TRIM] = np.full(3, rng.uniform(70, 140))
+        else:
+            pal, _ = tx.random_palette(rng, "other")
+            if occ.kind == "wall" and rng.random() < 0.5:
+                pal = np.stack([tx.hsv_bgr(rng.uniform(80, 140), 0.6, 0.35), tx.hsv_bgr(110, 0.6, 0.22), pal[2]])
+                pattern = "blotch"
+            else:
+                pattern = None
+            sheet, _ = tx.pattern_sheet(rng, 64, 64, pal, pattern)
+            lut[sh.TRIM] = pal[1] * 0.7
+        lut[sh.GLASS] = (60, 50, 40)
+        lut[sh.TYRE] = (22, 22, 24)
+        lut[sh.RIM] = (120, 120, 120)
+        lut[sh.TAIL] = (30, 30, 180)
+        lut[sh.DARK] = (30, 30, 32)
+        lut[sh.HEADLIGHT] = (200, 230, 240)
+        col = sh.colourise(canvas, lut, sheet)
+        rows = np.linspace(1.05, 0.85, canvas.shape[0], dtype=np.float32)[:, None, None]
+        occ.colour = (col * rows).clip(0, 255).astype(np.uint8)
+        occ.mask = canvas > 0
+        occ.x0, occ.y0 = x0, y0
+
+    def _plan_pass_behind(self, occ: Occluder):
+        """An actor walking/driving laterally behind `occ`: visible, fully hidden for a few
+        frames, visible again (scripted so that it happens inside the sequence)."""
+        rng, cam, T = self.rng, self.cam, self.T
+        for _ in range(40):
+            cls = self._cls()
+            params = sh.car_params(rng) if cls == CAR else sh.ped_params(rng)
+            h_obj = params["height"]
+            w_obj = params["length"] if cls == CAR else 0.45 * h_obj
+            z = occ.Z + rng.uniform(2.0, 1.5 * occ.Z)
+            s_obj = cam.f / z
+            if h_obj * s_obj < 2.0 * self.min_h:
+                continue
+            # image span of the occluder and the object's width, at the object's depth
+            oc_x, _ = cam.foot(occ.X, occ.Z)
+            occ_w = occ.w * cam.f / occ.Z
+            wo = w_obj * s_obj
+            if occ.kind == "truck_side":
+                occ_w *= 0.95
+            top_occ = cam.horizon_y + cam.f * (cam.cam_h - occ.h) / occ.Z
+            top_obj = cam.horizon_y + cam.f * (cam.cam_h - h_obj) / z
+            if top_occ > top_obj - 1 or occ_w - wo < 2:
+                continue
+            t_c = rng.uniform(0.4, 0.6) * (T - 1)
+            M = min(t_c, T - 1 - t_c) - 2
+            if M < 2:
+                return
+            s_lo = (occ_w + wo) / 2.0 / M
+            s_hi = (occ_w - wo) / 3.0
+            if s_lo > s_hi:
+                continue
+            v_nat = self._speed(cls, (4, 10)) * cam.f / z / self.fps  # px/frame
+            s = float(np.clip(v_nat, s_lo, s_hi))
+            sgn = rng.choice([-1, 1])
+            v = sgn * s * z * self.fps / cam.f  # m/s
+            Xc = cam.x_to_world(oc_x, z)
+            lim = cam.half_width_m(z) + w_obj
+            X, Z = self._lin(t_c, Xc, z, v, 0.0, 0.0, lambda X, Z: np.abs(X) < lim)
+            t = np.arange(T)
+            X = np.where(t >= 0, Xc + v * (t - t_c) / self.fps, np.nan)
+            X = np.where(np.abs(X) < lim, X, np.nan)
+            a = self._new_actor(cls, X, np.where(np.isfinite(X), z, np.nan), "behind_occluder", params=params)
+            if a is not None:
+                hidden = (occ_w - wo) / 2.0 / s
+                self.events.append(dict(type="occlusion", actor=len(self.actors) - 1, occluder=occ.kind,
+                                        frame=round(float(t_c), 2),
+                                        hidden_frames=[int(np.ceil(t_c - hidden)), int(np.floor(t_c + hidden))]))
+            return
+
+    def _plan_crossing(self, lookalike: bool, slot=(0, 1)):
+        """Two actors crossing each other. Look-alike pairs: same class and shape, nearly the
+        same depth and speed, clearly different colours/patterns; they pass or swap."""
+        rng, cam, T = self.rng, self.cam, self.T
+        i, n = slot
+        t_c = ((i + 1) / (n + 1) + rng.uniform(-0.08, 0.08)) * (T - 1) if lookalike else rng.uniform(0.3, 0.7) * (T - 1)
+        x_m = rng.uniform(0.25, 0.75) * cam.width
+        cls = self._cls()
+        if lookalike:
+            z1 = rng.uniform(8, 22) if cls == PEDESTRIAN else rng.uniform(12, 28)
+            z2 = z1 + rng.uniform(0.4, 1.2)
+            kind = "swap" if rng.random() < 0.5 else "pass"
+            p1 = sh.car_params(rng) if cls == CAR else sh.ped_params(rng)
+            p2 = {k: (v * rng.uniform(0.98, 1.02) if isinstance(v, float) and k in ("length", "width", "height", "build")
+                      else v) for k, v in p1.items()}
+            cls2 = cls
+            v1 = self._speed(cls, (4, 9))
+            v2 = v1 * rng.uniform(0.95, 1.05)
+        else:
+            z1 = rng.uniform(7, 18)
+            z2 = z1 + rng.uniform(2, 10)
+            kind = "pass"
+            cls2 = self._cls()
+            p1 = p2 = None
+            v1, v2 = self._speed(cls, (4, 10)), self._speed(cls2, (4, 10))
+        sgn = rng.choice([-1, 1])
+        t = np.arange(T, dtype=np.float64)
+        out = []
+        app1 = _appearance(rng, cls) if lookalike else None
+        for k, (c, z, v, p, d) in enumerate(((cls, z1, v1, p1, sgn), (cls2, z2, v2, p2, -sgn))):
+            Xm = cam.x_to_world(x_m, z)
+            if kind == "swap":
+                tau = 2.5
+                vel = d * v * np.tanh((t_c - t) / tau)  # approach, meet, turn back
+                X = Xm + np.cumsum(vel) / self.fps
+                X = X - np.interp(t_c, t, X) + Xm - d * 0.15 * (1 if k == 0 else -1)
+            else:
+                X = Xm + d * v * (t - t_c) / self.fps
+            lim = cam.half_width_m(z) + 6
+            X = np.where(np.abs(X) < lim, X, np.nan)
+            app = None
+            if lookalike:
+                app = app1 if k == 0 else _appearance(rng, c, avoid_hue=app1[3], avoid_pattern=app1[4])
+            view = None
+            if kind == "swap":
+                view = np.full(T, SIDE_R if d > 0 else SIDE_L, np.int8)
+                view[t > t_c] = SIDE_L if d > 0 else SIDE_R
+            a = self._new_actor(c, X, np.where(np.isfinite(X), z, np.nan), "lookalike" if lookalike else "crossing",
+                                params=p, appearance=app, view=view)
+            out.append(len(self.actors) - 1 if a is not None else None)
+        if None not in out:
+            self.events.append(dict(type="crossing", kind=kind, lookalike=lookalike, actors=out,
+                                    frame=round(float(t_c), 2)))
+
+
+# ---- rendering --------------------------------------------------------------------------
+
+
+class Renderer:
+    """Draws planned frames: image (BGR uint8), internal z-buffer (uint16 actor index+1)
+    and the projected full height of each actor."""
+
+    def __init__(self, plan: Planner, background: np.ndarray):
+        self.p = plan
+        self.cam = plan.cam
+        self.bg = background
+        cfg = plan.cfg
+        rng = plan.rng
+        H, W = cfg.height, cfg.width
+        self.noise = [rng.normal(0, cfg.noise_sigma, (H + 16, W + 16, 3)).astype(np.int16) for _ in range(2)] \
+            if cfg.noise_sigma > 0 else None
+        self.noise_pick = rng.integers(0, 16, (cfg.frames, 3))
+        self.flicker = (1.0 + rng.normal(0, 0.008, cfg.frames)).astype(np.float32)
+        self.blur = cfg.blur_sigma
+        self.vignette = None
+        if rng.random() < 0.7:
+            yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+            r2 = ((xx - W / 2) / (W / 2)) ** 2 + ((yy - H / 2) / (H / 2)) ** 2 * 0.3
+            self.vignette = (1.0 - 0.12 * r2).clip(0.75, 1)[..., None]
+        if self.vignette is not None:
+            self.bg = (self.bg.astype(np.float32) * self.vignette).clip(0, 255).astype(np.uint8)
+
+    def actor_box(self, a: Actor, t: int):
+        """(x_centre, y_foot, box_w_px, h_px) or None when not drawn at t."""
+        X, Z = a.X[t], a.Z[t]
+        if not (np.isfinite(X) and np.isfinite(Z)) or Z <= Z_MIN:
+            return None
+        wm, hm = self.p._dims(a, int(a.view[t]))
+        s = self.cam.f / Z
+        x, y = self.cam.foot(X, Z)
+        w, h = wm * s, hm * s
+        if x + w / 2 < 0 or x - w / 2 > self.cam.width or y - h > self.cam.height or h < 0.5:
+            return None
+        return x, y, w, h
+
+    def sprite(self, a: Actor, t: int, box):
+        x, y, w, h = box
+        x0, y0 = int(np.floor(x - w / 2)) - 1, int(np.floor(y - h)) - 1
+        canvas = np.zeros((int(np.ceil(h)) + 3, int(np.ceil(w)) + 3), np.uint8)
+        ox, oy = x - w / 2 - x0, y - h - y0
+        v = int(a.view[t])
+        if a.cls == CAR:
+            if v in (SIDE_R, SIDE_L):
+                sh.draw_car_side(canvas, a.params, ox, oy, w, h)
+            else:
+                sh.draw_car_end(canvas, a.params, ox, oy, w, h, front=v == FRONT)
+        else:
+            if v in (SIDE_R, SIDE_L):
+                sh.draw_ped_side(canvas, a.params, ox, oy, w, h, float(a.phase[t]), a.walking)
+            else:
+                sh.draw_ped_end(canvas, a.params, ox, oy, w, h, float(a.phase[t]), a.walking, front=v == FRONT)
+        if v == SIDE_L:
+            # mirror about the box centre (the canvas is padded asymmetrically)
+            canvas = np.ascontiguousarray(canvas[:, ::-1])
+            x0 = int(round(2 * x - (x0 + canvas.shape[1])))
+        col = sh.colourise(canvas, a.lut, a.sheet, a.legs_sheet)
+        top, bot = (1.12, 0.82) if a.cls == CAR else (1.06, 0.9)
+        rows = np.linspace(top, bot, canvas.shape[0], dtype=np.float32)[:, None, None]
+        col = (col * (rows * a.gain[t])).clip(0, 255).astype(np.uint8)
+        return x0, y0, col, canvas > 0
+
+    def _paste(self, img, idm, x0, y0, col, mask, value):
+        H, W = idm.shape
+        h, w = mask.shape
+        xa, ya = max(x0, 0), max(y0, 0)
+        xb, yb = min(x0 + w, W), min(y0 + h, H)
+        if xa >= xb or ya >= yb:
+            return
+        m = mask[ya - y0:yb - y0, xa - x0:xb - x0]
+        img[ya:yb, xa:xb][m] = col[ya - y0:yb - y0, xa - x0:xb - x0][m]
+        idm[ya:yb, xa:xb][m] = value
+
+    def _shadow(self, img, a: Actor, box):
+        x, y, w, h = box
+        wm_true = w if a.cls == CAR else 0.3 * h
+        ax, ay = 0.55 * wm_true, max(1.0, (0.12 if a.cls == CAR else 0.05) * h)
+        H, W = img.shape[:2]
+        x0, x1 = int(max(0, x - ax - 1)), int(min(W, x + ax + 2))
+        y0, y1 = int(max(0, y - ay - 1)), int(min(H, y + ay + 2))
+        if x0 >= x1 or y0 >= y1:
+            return
+        m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        sh.ellipse(m, (x - x0, y - y0 - 0.3 * ay), (ax, ay), 1)
+        roi = img[y0:y1, x0:x1]
+        roi[m > 0] = (roi[m > 0] * 0.55).astype(np.uint8)
+
+    def frame(self, t: int):
+        """-> (image BGR uint8, z-buffer uint16 of actor index + 1, projected heights)."""
+        img = self.bg.copy()
+        H, W = img.shape[:2]
+        idm = np.zeros((H, W), np.uint16)
+        items = []
+        heights = np.zeros(len(self.p.actors) + 1, np.float32)
+        for k, a in enumerate(self.p.actors):
+            box = self.actor_box(a, t)
+            if box is None:
+                continue
+            heights[k + 1] = box[3]
+            items.append((a.Z[t], 0, k, box))
+            self._shadow(img, a, box)
+        for j, o in enumerate(self.p.occluders):
+            items.append((o.Z, 1, j, None))
+        items.sort(key=lambda it: (-it[0], it[1], it[2]))
+        for z, is_occ, k, box in items:
+            if is_occ:
+                o = self.p.occluders[k]
+                self._paste(img, idm, o.x0, o.y0, o.colour, o.mask, 0)
+            else:
+                x0, y0, col, m = self.sprite(self.p.actors[k], t, box)
+                self._paste(img, idm, x0, y0, col, m, k + 1)
+        if self.blur > 0:
+            img = cv2.GaussianBlur(img, (0, 0), self.blur)
+        fl = self.flicker[t]
+        if self.noise is not None:
+            i, dy, dx = self.noise_pick[t]
+            n = self.noise[i % 2][dy:dy + H, dx:dx + W]
+            out = img.astype(np.int16)
+            if abs(fl - 1) > 1e-4:
+                out = (out * fl).astype(np.int16)
+            out += n
+            img = out.clip(0, 255).astype(np.uint8)
+        return img, idm, heights
+
+
+class Annotator:
+    """z-buffer -> KITTI MOTS GT: ids class*1000+n in order of first appearance (never
+    reused), tiny/far/mostly hidden objects to the ignore region (id 10000, class 10)."""
+
+    def __init__(self, plan: Planner):
+        self.p = plan
+        cfg = plan.cfg
+        self.min_h = cfg.min_height_frac * cfg.height
+        self.min_px = max(4, int(round(cfg.min_visible_frac * cfg.width * cfg.height)))
+        self.drop_small = cfg.small_policy == "drop"
+        self.gt_ids: dict[int, int] = {}  # actor index -> GT id
+        self.next_n = {CAR: 1, PEDESTRIAN: 1}
+
+    def __call__(self, idm: np.ndarray, heights: np.ndarray):
+        n = len(self.p.actors)
+        counts = np.bincount(idm.ravel(), minlength=n + 1)
+        lut = np.zeros(n + 1, np.uint16)
+        present = np.nonzero(counts[1:])[0] + 1
+        for k in present:
+            a = self.p.actors[k - 1]
+            small = heights[k] < self.min_h or counts[k] < self.min_px
+            if small:
+                lut[k] = 0 if self.drop_small else IGNORE_ID
+                continue
+            gid = self.gt_ids.get(k - 1)
+            if gid is None:
+                if self.next_n[a.cls] > 999:
+                    raise ValueError(f"more than 999 {'cars' if a.cls == CAR else 'pedestrians'} in one "
+                                     "sequence; lower density or frames")
+                gid = a.cls * 1000 + self.next_n[a.cls]
+                self.next_n[a.cls] += 1
+                self.gt_ids[k - 1] = gid
+            lut[k] = gid
+        final = lut[idm]
+        vals = np.unique(lut[present])
+        vals = vals[vals != 0]
+        H, W = idm.shape
+        if len(vals) == 0:
+            return final, Detections.empty(H, W)
+        bitmaps = final[None] == vals[:, None, None]
+        classes = np.where(vals == IGNORE_ID, IGNORE, vals // 1000)
+        return final, Detections.from_bitmaps(bitmaps, classes, ids=vals)
