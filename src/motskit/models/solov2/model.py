@@ -95,7 +95,7 @@ class SOLOv2(nn.Module):
 
     def forward(self, images: torch.Tensor) -> SOLOv2Output:
         """images: [B, 3, H, W] normalised, H and W divisible by 32."""
-        if images.shape[-1] % 32 or images.shape[-2] % 32:
+        if not torch.jit.is_tracing() and (images.shape[-1] % 32 or images.shape[-2] % 32):
             raise ValueError(f"input size {tuple(images.shape[-2:])} not divisible by 32")
         feats = self.neck(self.backbone(images))
         cates, kernels = self.head(feats)
