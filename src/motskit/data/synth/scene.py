@@ -166,6 +166,7 @@ class Planner:
         self.car_frac = float(np.clip(rng.beta(4 * cfg.car_fraction + 0.5, 4 * (1 - cfg.car_fraction) + 0.5), 0, 1)) \
             if 0 < cfg.car_fraction < 1 else cfg.car_fraction
         self.min_h = cfg.min_height_frac * cfg.height
+        self.min_occ_z = 0.0
 
     # -- actor construction
     def _new_actor(self, cls, X, Z, tag, params=None, appearance=None, walking=True, view=None):
@@ -306,35 +307,53 @@ class Planner:
                 X, Z = self._lin(t0, xw, z0, 0.0, v if away else -v, 0.15,
                                  lambda X, Z: (Z > Z_MIN) & (Z < 62))
                 self._new_actor(PEDESTRIAN, X, Z, "ped_sidewalk")
-        self._plan_occluders()
-        for _ in range(self.cfg.crossings):
-            self._plan_crossing(lookalike=False)
         if self.scenario == "crossing":
             for i in range(self.cfg.crossing_pairs):
                 self._plan_crossing(lookalike=True, slot=(i, self.cfg.crossing_pairs))
+            # occluders stand behind the look-alike pairs, never hiding them
+            zs = [self.actors[k].Z for e in self.events for k in e["actors"]]
+            self.min_occ_z = max((float(np.nanmax(z)) for z in zs), default=0.0) + 2.0
+        self._plan_occluders()
+        for _ in range(self.cfg.crossings):
+            self._plan_crossing(lookalike=False)
         if len(self.actors) > 60000:
             raise ValueError(f"too many objects planned ({len(self.actors)}); lower density or frames")
         return self
 
     # -- scripted events
     def _plan_occluders(self):
-        rng, cam, T = self.rng, self.cam, self.T
+        """Static occluders, non-overlapping in the image. Large ones (truck, pillar, wall)
+        are at most 30% of the image wide and get a scripted passer behind them."""
+        rng, cam = self.rng, self.cam
+        spans = []
         for i in range(self.cfg.max_occluders):
             if rng.random() >= self.cfg.occluder_prob:
                 continue
-            u = rng.uniform(0.2, 0.8)
-            z = rng.uniform(8, 20)
-            X = cam.x_to_world(u * cam.width, z)
-            on_road = self.road.left_edge + 1.0 < X < self.road.right_edge - 0.2
-            large = i == 0 or rng.random() < 0.6
-            if on_road:
-                kind = "truck" if rng.random() < 0.5 else "truck_side"
-            elif large:
-                kind = str(rng.choice(["pillar", "wall", "truck_side"]))
+            large = i == 0 or rng.random() < 0.4
+            for _ in range(10):
+                u = rng.uniform(0.3, 0.7) if large else rng.uniform(0.1, 0.9)
+                z = rng.uniform(8, 20)
+                if large:
+                    kind = str(rng.choice(["pillar", "wall", "truck_side", "truck"]))
+                    if kind in ("pillar", "wall") and self.road.left_edge < cam.x_to_world(u * cam.width, z) \
+                            < self.road.right_edge:
+                        kind = "truck" if rng.random() < 0.5 else "truck_side"
+                else:
+                    kind = str(rng.choice(["tree", "pole"]))
+                (w0, w1), (h0, h1) = sh.OCCLUDER_DIMS[kind]
+                w_m = float(rng.uniform(w0, w1))
+                z = max(z, self.min_occ_z)
+                if large:
+                    z = max(z, w_m * cam.f / (0.3 * cam.width))
+                X = cam.x_to_world(u * cam.width, z)
+                half = 0.5 * w_m * cam.f / z + 0.08 * cam.width
+                span = (u * cam.width - half, u * cam.width + half)
+                if all(span[1] < a or span[0] > b for a, b in spans):
+                    break
             else:
-                kind = str(rng.choice(["tree", "pole"]))
-            (w0, w1), (h0, h1) = sh.OCCLUDER_DIMS[kind]
-            occ = Occluder(kind, float(X), float(z), float(rng.uniform(w0, w1)), float(rng.uniform(h0, h1)))
+                continue
+            spans.append(span)
+            occ = Occluder(kind, float(X), float(z), w_m, float(rng.uniform(h0, h1)))
             self._render_occluder(occ)
             self.occluders.append(occ)
             if kind in sh.LARGE_OCCLUDERS:
@@ -388,21 +407,27 @@ class Planner:
             cls = self._cls()
             params = sh.car_params(rng) if cls == CAR else sh.ped_params(rng)
             h_obj = params["height"]
-            w_obj = params["length"] if cls == CAR else 0.45 * h_obj
+            w_obj = params["length"] if cls == CAR else 0.5 * h_obj
             z = occ.Z + rng.uniform(2.0, 1.5 * occ.Z)
             s_obj = cam.f / z
             if h_obj * s_obj < 2.0 * self.min_h:
                 continue
-            # image span of the occluder and the object's width, at the object's depth
-            oc_x, _ = cam.foot(occ.X, occ.Z)
-            occ_w = occ.w * cam.f / occ.Z
-            wo = w_obj * s_obj
-            if occ.kind == "truck_side":
-                occ_w *= 0.95
-            top_occ = cam.horizon_y + cam.f * (cam.cam_h - occ.h) / occ.Z
-            top_obj = cam.horizon_y + cam.f * (cam.cam_h - h_obj) / z
-            if top_occ > top_obj - 1 or occ_w - wo < 2:
+            # the occluder's solid rectangle in the image, and the object's extent at its depth
+            u0, u1, v0, v1 = sh.OCCLUDER_SOLID[occ.kind]
+            so = cam.f / occ.Z
+            ox, yb_o = cam.foot(occ.X, occ.Z)
+            left = ox - occ.w * so / 2
+            oc_x = left + 0.5 * (u0 + u1) * occ.w * so
+            occ_w = (u1 - u0) * occ.w * so
+            top_occ = yb_o - (1 - v0) * occ.h * so
+            bot_occ = yb_o - (1 - v1) * occ.h * so
+            wo = w_obj * s_obj + 2.0
+            _, yb_obj = cam.foot(0.0, z)
+            top_obj = yb_obj - h_obj * s_obj
+            if top_occ > top_obj - 1 or bot_occ < yb_obj + 1 or occ_w - wo < 2:
                 continue
+            if oc_x - occ_w / 2 - wo < 0 or oc_x + occ_w / 2 + wo > cam.width:
+                continue  # it could not be seen fully on both sides
             t_c = rng.uniform(0.4, 0.6) * (T - 1)
             M = min(t_c, T - 1 - t_c) - 2
             if M < 2:
@@ -417,9 +442,7 @@ class Planner:
             v = sgn * s * z * self.fps / cam.f  # m/s
             Xc = cam.x_to_world(oc_x, z)
             lim = cam.half_width_m(z) + w_obj
-            X, Z = self._lin(t_c, Xc, z, v, 0.0, 0.0, lambda X, Z: np.abs(X) < lim)
-            t = np.arange(T)
-            X = np.where(t >= 0, Xc + v * (t - t_c) / self.fps, np.nan)
+            X = Xc + v * (np.arange(T) - t_c) / self.fps
             X = np.where(np.abs(X) < lim, X, np.nan)
             a = self._new_actor(cls, X, np.where(np.isfinite(X), z, np.nan), "behind_occluder", params=params)
             if a is not None:

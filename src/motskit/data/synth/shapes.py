@@ -248,15 +248,24 @@ OCCLUDER_DIMS = {  # width, height in metres (ranges); "large" ones hide whole o
     "pole": ((0.18, 0.3), (5.0, 8.0)),
 }
 LARGE_OCCLUDERS = ("truck", "truck_side", "pillar", "wall")
+# The fully opaque rectangle of each large occluder in box units (u0, u1, v_top, v_bottom):
+# what an object must stay inside (in the image) to be completely hidden.
+OCCLUDER_SOLID = {
+    "truck": (0.04, 0.96, 0.0, 0.95),
+    "truck_side": (0.0, 0.76, 0.0, 0.95),
+    "pillar": (0.04, 0.96, 0.1, 0.97),
+    "wall": (0.0, 1.0, 0.05, 1.0),
+}
 
 
 def draw_occluder(c, kind: str, ox, oy, w, h, rng):
     P = lambda u, v: (ox + u * w, oy + v * h)  # noqa: E731
     if kind == "truck":
         poly(c, [P(0, 0), P(1, 0), P(1, 0.82), P(0, 0.82)], BODY)
-        poly(c, [P(0.0, 0.82), P(1.0, 0.82), P(1.0, 0.88), P(0.0, 0.88)], TRIM)
         for u0, u1 in ((0.04, 0.24), (0.76, 0.96)):
             poly(c, [P(u0, 0.86), P(u1, 0.86), P(u1, 1.0), P(u0, 1.0)], TYRE)
+        poly(c, [P(0.0, 0.82), P(1.0, 0.82), P(1.0, 0.88), P(0.0, 0.88)], TRIM)
+        poly(c, [P(0.2, 0.88), P(0.8, 0.88), P(0.8, 0.96), P(0.2, 0.96)], DARK)  # underrun bar
         poly(c, [P(0.03, 0.7), P(0.15, 0.7), P(0.15, 0.76), P(0.03, 0.76)], TAIL)
         poly(c, [P(0.85, 0.7), P(0.97, 0.7), P(0.97, 0.76), P(0.85, 0.76)], TAIL)
         poly(c, [P(0.495, 0.02), P(0.505, 0.02), P(0.505, 0.8), P(0.495, 0.8)], DARK)
@@ -265,6 +274,7 @@ def draw_occluder(c, kind: str, ox, oy, w, h, rng):
         poly(c, [P(0.78, 0.25), P(0.93, 0.25), P(1.0, 0.45), P(1.0, 0.85), P(0.78, 0.85)], TRIM)
         poly(c, [P(0.8, 0.29), P(0.92, 0.29), P(0.97, 0.45), P(0.8, 0.45)], GLASS)
         poly(c, [P(0.0, 0.8), P(1.0, 0.8), P(1.0, 0.86), P(0.0, 0.86)], DARK)
+        poly(c, [P(0.0, 0.8), P(0.76, 0.8), P(0.76, 0.96), P(0.0, 0.96)], DARK)  # side guard
         r = 0.1 * h
         for u in (0.12, 0.22, 0.62, 0.88):
             ellipse(c, (ox + u * w, oy + h - r), (r, r), TYRE)
