@@ -145,18 +145,19 @@ def build_point_clouds(
     gx = (cfg.grow * bw.to(torch.float64)).floor().to(torch.int64)
     cy0 = (y0 - gy).clamp(min=0); cy1 = (y1 + gy).clamp(max=H - 1)
     cx0 = (x0 - gx).clamp(min=0); cx1 = (x1 + gx).clamp(max=W - 1)
-    ch = cy1 - cy0 + 1
-    cw = cx1 - cx0 + 1
+    ch = (cy1 - cy0 + 1) * nonempty
+    cw = (cx1 - cx0 + 1) * nonempty + ~nonempty  # width 1 keeps the divisions defined
 
     # ragged crops of the objects' own masks, concatenated row-major into one flat buffer
     # (one slice copy per object: the data copied is only the crops)
     area = ch * cw
     seg_end = torch.cumsum(area, 0)
     seg_start = seg_end - area
-    bx = torch.stack([sel, cy0, cy1 + 1, cx0, cx1 + 1, seg_start], 1).tolist()
+    bx = torch.stack([sel, cy0, cy0 + ch, cx0, cx0 + cw, seg_start, nonempty], 1).tolist()
     buf = u8.new_empty(int(seg_end[-1]) if k else 0)
-    for j, a, b, c, d, o in bx:
-        buf[o:o + (b - a) * (d - c)].view(b - a, d - c).copy_(u8[j, a:b, c:d])
+    for j, a, b, c, d, o, ok in bx:
+        if ok:
+            buf[o:o + (b - a) * (d - c)].view(b - a, d - c).copy_(u8[j, a:b, c:d])
     fg_pos = buf.nonzero().reshape(-1)  # sorted flat buffer positions of all mask pixels
     fg_off = torch.searchsorted(fg_pos, seg_start)
     fg_count = torch.searchsorted(fg_pos, seg_end) - fg_off
@@ -220,7 +221,7 @@ def build_point_clouds(
     hit = u8.reshape(-1)[eflat[pk] + (pj * (H * W))[:, None]] * prio.to(torch.uint8)[:, None]  # (P, n_env)
     best = torch.zeros((k, n_env), dtype=torch.uint8, device=dev)
     if len(pk):
-        best.index_reduce_(0, pk, hit, "amax")
+        best.scatter_reduce_(0, pk[:, None].expand_as(hit), hit, "amax")
     lut = torch.tensor([LABEL_BACKGROUND, LABEL_IGNORE, LABEL_OTHER_CLASS, LABEL_SAME_CLASS], device=dev)
     code = _codes(dev)[lut][best.to(torch.int64)]
     env_feat = torch.cat([env_feat, code], dim=2) * (env_count > 0)[:, None, None]

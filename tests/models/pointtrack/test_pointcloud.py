@@ -1,0 +1,215 @@
+"""Point clouds: a hand-computed frame, the batched torch builder against the numpy
+per-object reference (same ranks -> same features), seeding, edge cases, crops."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from motskit.models.pointtrack.config import CATEGORY_CODES, PointCloudConfig
+from motskit.models.pointtrack.dataset import crop_point_clouds, extract_crops
+from motskit.models.pointtrack.pointcloud import build_point_clouds, sample_ranks
+from motskit.models.pointtrack.pointcloud_ref import point_cloud_ref, point_clouds_ref
+
+
+def hand_frame():
+    """8x10 frame. A (car): rows 1-5, cols 2-6 minus the corner (1, 2): 24 px, box h=w=5,
+    grown by int(0.2*5)=1 -> crop rows 0-6, cols 1-7 (49 px, 25 environment px).
+    B (car) rows 0-1 cols 7-9, C (pedestrian) rows 6-7 cols 0-1, D (ignore) the pixel (1, 2)."""
+    H, W = 8, 10
+    yy, xx = np.mgrid[:H, :W]
+    img = np.stack([yy * 10 + xx, 100 + yy, 200 + xx], axis=2).astype(np.uint8)
+    m = np.zeros((4, H, W), bool)
+    m[0, 1:6, 2:7] = True
+    m[0, 1, 2] = False
+    m[1, 0:2, 7:10] = True
+    m[2, 6:8, 0:2] = True
+    m[3, 1, 2] = True
+    return img, m, np.array([1, 1, 2, 10])
+
+
+def test_hand_computed_frame():
+    img, m, cls = hand_frame()
+    cfg = PointCloudConfig(n_fg=3, n_env=5)
+    fg_idx = torch.tensor([[0, 4, 23]])
+    env_idx = torch.tensor([[0, 6, 8, 18, 9]])
+    pc = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
+                            select=torch.tensor([0]), fg_idx=fg_idx, env_idx=env_idx)
+    assert pc.fg_count.tolist() == [24] and pc.env_count.tolist() == [25]
+    cy, cx = 74 / 24, 98 / 24
+    assert pc.centres[0].tolist() == pytest.approx([cy, cx], abs=1e-12)
+    assert pc.boxes[0].tolist() == [2, 1, 7, 6]
+
+    def feat(y, x):
+        return [(y * 10 + x) / 255, (100 + y) / 255, (200 + x) / 255, (y - cy) / 128, (x - cx) / 128]
+
+    want_fg = [feat(1, 3), feat(2, 2), feat(5, 6)]
+    np.testing.assert_allclose(pc.fg[0].numpy(), want_fg, atol=1e-6)
+    # env ranks 0 -> (0,1) background, 6 -> (0,7) B, 8 -> (1,2) ignore, 18 -> (6,1) C, 9 -> (1,7) B
+    codes = np.asarray(CATEGORY_CODES)
+    want_env = [feat(0, 1) + list(codes[0]), feat(0, 7) + list(codes[2]), feat(1, 2) + list(codes[5]),
+                feat(6, 1) + list(codes[4]), feat(1, 7) + list(codes[2])]
+    np.testing.assert_allclose(pc.env[0].numpy(), want_env, atol=1e-6)
+    # box code: (2,1,7,6) / (10, 8) -> cx .45, cy .4375, w+1 1.5, h+1 1.625, x100
+    v = [45.0, 43.75, 150.0, 162.5]
+    a = [vi / 1000 ** (k / 8) for vi in v for k in range(8)]
+    np.testing.assert_allclose(pc.box[0].numpy(), [math.sin(t) for t in a] + [math.cos(t) for t in a], atol=2e-5)
+    # PointTrack's codes: other classes and ignore are background
+    pc2 = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls),
+                             PointCloudConfig(n_fg=3, n_env=5, class_aware=False), select=torch.tensor([0]),
+                             fg_idx=fg_idx, env_idx=env_idx)
+    np.testing.assert_allclose(pc2.env[0, :, 5:].numpy(), codes[[0, 2, 0, 0, 2]], atol=1e-7)
+    # the fixed 1242x375 normaliser
+    pc3 = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls),
+                             PointCloudConfig(n_fg=3, n_env=5, box_norm="kitti"), select=torch.tensor([0]),
+                             fg_idx=fg_idx, env_idx=env_idx)
+    assert pc3.box[0, 0].item() == pytest.approx(math.sin(100 * (4.5 / 1242)), abs=1e-6)
+
+
+def random_frame(seed, n=9, H=60, W=90, overlap=True):
+    rng = np.random.default_rng(seed)
+    img = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)
+    m = np.zeros((n, H, W), bool)
+    for i in range(n):
+        h, w = rng.integers(3, 30), rng.integers(3, 40)
+        y, x = rng.integers(0, H - h), rng.integers(0, W - w)
+        yy, xx = np.ogrid[:h, :w]
+        m[i, y:y + h, x:x + w] = ((yy - h / 2) ** 2 / (h / 2) ** 2 + (xx - w / 2) ** 2 / (w / 2) ** 2) < 1.2
+        m[i, y, x] = True  # never empty
+    if not overlap:
+        for i in range(1, n):
+            m[i] &= ~m[:i].any(0)
+    m[0, :, -3:] = True  # touches the border: clipping
+    cls = rng.choice([1, 2, 10], n)
+    return img, m, cls
+
+
+@pytest.mark.parametrize("seed,aware,norm", [(0, True, "image"), (1, False, "kitti"), (2, True, "image")])
+def test_batched_equals_reference(seed, aware, norm):
+    img, m, cls = random_frame(seed)
+    cfg = PointCloudConfig(n_fg=64, n_env=32, class_aware=aware, box_norm=norm)
+    g = torch.Generator().manual_seed(seed)
+    pc = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg, g)
+    fg, env, box = point_clouds_ref(img, m, cls, cfg, pc.fg_idx.numpy(), pc.env_idx.numpy())
+    np.testing.assert_allclose(pc.fg.numpy(), fg, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(pc.env.numpy(), env, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(pc.box.numpy(), box, atol=1e-5, rtol=0)
+    for i in range(len(m)):
+        r = point_cloud_ref(img, m, cls, i, cfg, pc.fg_idx[i].numpy(), pc.env_idx[i].numpy())
+        np.testing.assert_allclose(pc.centres[i].numpy(), r["centre"], atol=1e-9)
+        assert pc.fg_count[i] == m[i].sum()
+
+
+def test_boxes_given_and_select_match_full_run():
+    img, m, cls = random_frame(3)
+    cfg = PointCloudConfig(n_fg=16, n_env=8)
+    it, mt, ct = torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls)
+    full = build_point_clouds(it, mt, ct, cfg, torch.Generator().manual_seed(0))
+    from motskit.data.masks import mask_boxes
+    boxes = torch.from_numpy(mask_boxes(m).astype(np.int64))
+    sel = torch.tensor([4, 1])
+    sub = build_point_clouds(it, mt, ct, cfg, select=sel, boxes=boxes, fg_idx=full.fg_idx[sel], env_idx=full.env_idx[sel])
+    for name in ("fg", "env", "box"):
+        torch.testing.assert_close(getattr(sub, name), getattr(full, name)[sel], atol=0, rtol=0)
+
+
+def test_points_lie_on_mask_and_environment():
+    img, m, cls = random_frame(4, overlap=False)
+    cfg = PointCloudConfig(n_fg=200, n_env=100)
+    pc = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
+                            torch.Generator().manual_seed(1))
+    for i in range(len(m)):
+        cy, cx = pc.centres[i].tolist()
+        fy = np.rint(pc.fg[i, :, 3].numpy() * 128 + cy).astype(int)
+        fx = np.rint(pc.fg[i, :, 4].numpy() * 128 + cx).astype(int)
+        assert m[i][fy, fx].all()
+        if pc.env_count[i] > 0:
+            ey = np.rint(pc.env[i, :, 3].numpy() * 128 + cy).astype(int)
+            ex = np.rint(pc.env[i, :, 4].numpy() * 128 + cx).astype(int)
+            assert not m[i][ey, ex].any()
+
+
+def test_seeded_generator_reproducible():
+    img, m, cls = random_frame(5)
+    cfg = PointCloudConfig(n_fg=32, n_env=16)
+    args = (torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg)
+    a = build_point_clouds(*args, torch.Generator().manual_seed(7))
+    b = build_point_clouds(*args, torch.Generator().manual_seed(7))
+    c = build_point_clouds(*args, torch.Generator().manual_seed(8))
+    assert torch.equal(a.fg, b.fg) and torch.equal(a.env, b.env)
+    assert not torch.equal(a.fg_idx, c.fg_idx)
+    # training jitter is seeded too and only touches the offsets
+    ta = build_point_clouds(*args, torch.Generator().manual_seed(7), train=True)
+    tb = build_point_clouds(*args, torch.Generator().manual_seed(7), train=True)
+    assert torch.equal(ta.fg, tb.fg)
+
+
+def test_sample_ranks_uniform_and_in_range():
+    counts = torch.tensor([1, 3, 0, 1000])
+    r = sample_ranks(counts, 30000, torch.Generator().manual_seed(0))
+    assert (r[0] == 0).all() and (r[2] == 0).all()
+    assert r[3].max() < 1000 and r[3].min() >= 0
+    hist = torch.bincount(r[1], minlength=3).numpy()
+    assert np.all(np.abs(hist - 10000) < 500)  # 5 sigma of a binomial(30000, 1/3)
+
+
+def test_empty_environment_and_empty_mask_are_zero():
+    H, W = 6, 7
+    img = np.full((H, W, 3), 50, np.uint8)
+    m = np.zeros((2, H, W), bool)
+    m[0] = True  # the whole image: the crop has no environment pixel
+    cfg = PointCloudConfig(n_fg=5, n_env=4)
+    pc = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.tensor([1, 1]), cfg,
+                            torch.Generator().manual_seed(0))
+    assert pc.env_count.tolist() == [0, 0]
+    assert torch.count_nonzero(pc.env) == 0
+    assert torch.count_nonzero(pc.fg[1]) == 0 and torch.count_nonzero(pc.box[1]) == 0
+    np.testing.assert_allclose(pc.fg[0, :, :3].numpy(), 50 / 255, atol=1e-7)
+    ref = point_cloud_ref(img, m, np.array([1, 1]), 0, cfg, pc.fg_idx[0].numpy(), pc.env_idx[0].numpy())
+    np.testing.assert_allclose(pc.fg[0].numpy(), ref["fg"], atol=1e-6)
+    assert not ref["env"].any()
+
+
+def test_bad_input_errors():
+    img, m, cls = random_frame(6)
+    cfg = PointCloudConfig(n_fg=4, n_env=4)
+    with pytest.raises(ValueError, match="classes"):
+        build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.tensor([1]), cfg)
+    with pytest.raises(ValueError, match="must be"):
+        build_point_clouds(torch.from_numpy(img[:5]), torch.from_numpy(m), torch.from_numpy(cls), cfg)
+    with pytest.raises(ValueError, match="beyond"):
+        build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
+                           fg_idx=torch.full((len(m), 4), 10**6), env_idx=torch.zeros((len(m), 4), dtype=torch.long))
+
+
+def test_crops_give_the_frame_features():
+    """Training crops (dataset.py) go through the same builder and give the same features."""
+    img, m, cls = random_frame(7, overlap=False)
+    cfg = PointCloudConfig(n_fg=16, n_env=8)
+    which = [i for i in range(len(m)) if cls[i] != 10]
+    crops = extract_crops(img, m, cls, which, cfg.grow)
+    full = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
+                              torch.Generator().manual_seed(0))
+    sel = torch.tensor(which)
+    fg_idx, env_idx = full.fg_idx[sel], full.env_idx[sel]
+    # inject the same ranks crop by crop
+    from motskit.models.pointtrack import dataset as ds
+
+    parts = []
+    for k, i in enumerate(which):
+        g = torch.Generator()
+        pcs = ds.crop_point_clouds([crops[i]], cfg, g)  # sampled
+        assert pcs.fg_count.item() == full.fg_count[i].item() and pcs.env_count.item() == full.env_count[i].item()
+        cr = crops[i]
+        lab = torch.from_numpy(cr.labels)
+        masks = torch.stack([lab == 1, lab == 2, lab == 3, lab == 4])
+        pc = build_point_clouds(torch.from_numpy(cr.image), masks, torch.tensor([cr.cls, cr.cls, ds.OTHER_CLASS, 10]),
+                                cfg, select=torch.tensor([0]), fg_idx=fg_idx[k:k + 1], env_idx=env_idx[k:k + 1])
+        parts.append(pc)
+    torch.testing.assert_close(torch.cat([p.fg for p in parts]), full.fg[sel], atol=1e-6, rtol=0)
+    torch.testing.assert_close(torch.cat([p.env for p in parts]), full.env[sel], atol=1e-6, rtol=0)
+    boxes = crop_point_clouds([crops[i] for i in which], cfg, torch.Generator().manual_seed(0)).box
+    torch.testing.assert_close(boxes, full.box[sel], atol=1e-5, rtol=0)
