@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from motskit.data.containers import Detections
@@ -44,7 +44,8 @@ def preprocess_images(images, cfg: SOLOv2Config, device="cpu", size: tuple[int, 
     images: one (H, W, 3) array, a list of them, or a uint8 tensor [B, H, W, 3] /
     [H, W, 3]. Each frame is resized keeping its aspect ratio to `cfg.test_scale` (or to
     `size`=(h, w) exactly), converted to the configured channel order, normalised and
-    zero-padded bottom/right to a multiple of 32. metas hold ori_shape, img_shape (resized)
+    zero-padded bottom/right to a multiple of 32. The resize runs on the uint8 frame with
+    OpenCV's bilinear filter (what mmcv does for the published models), on the CPU. metas hold ori_shape, img_shape (resized)
     and pad_shape per frame.
     """
     device = torch.device(device)
@@ -58,18 +59,18 @@ def preprocess_images(images, cfg: SOLOv2Config, device="cpu", size: tuple[int, 
     std = torch.tensor(cfg.pixel_std, device=device).view(1, 3, 1, 1)
     tensors, metas = [], []
     for i, im in enumerate(images):
-        t = torch.as_tensor(np.ascontiguousarray(im) if isinstance(im, np.ndarray) else im)
-        if t.dim() != 3 or t.shape[2] != 3:
-            raise ValueError(f"image {i}: expected (H, W, 3) BGR, got shape {tuple(t.shape)}")
-        if t.dtype != torch.uint8:
-            raise ValueError(f"image {i}: expected uint8, got {t.dtype}")
-        h, w = t.shape[:2]
+        a = im.cpu().numpy() if isinstance(im, torch.Tensor) else np.asarray(im)
+        if a.ndim != 3 or a.shape[2] != 3:
+            raise ValueError(f"image {i}: expected (H, W, 3) BGR, got shape {tuple(a.shape)}")
+        if a.dtype != np.uint8:
+            raise ValueError(f"image {i}: expected uint8, got {a.dtype}")
+        h, w = a.shape[:2]
         nh, nw = size if size is not None else keep_ratio_size(h, w, cfg.test_scale)
-        x = t.to(device).permute(2, 0, 1)[None].float()
+        if (nh, nw) != (h, w):  # on the uint8 frame, as mmcv.imrescale does (cv2 bilinear)
+            a = cv2.resize(a, (nw, nh), interpolation=cv2.INTER_LINEAR)
+        x = torch.from_numpy(np.ascontiguousarray(a)).to(device).permute(2, 0, 1)[None].float()
         if cfg.input_format == "RGB":
             x = x.flip(1)
-        if (nh, nw) != (h, w):
-            x = F.interpolate(x, size=(nh, nw), mode="bilinear", align_corners=False)
         tensors.append(((x - mean) / std)[0])
         metas.append({"ori_shape": (h, w), "img_shape": (nh, nw)})
     ph = max(-(-m["img_shape"][0] // 32) * 32 for m in metas)
