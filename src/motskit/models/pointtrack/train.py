@@ -180,7 +180,7 @@ def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = Tr
             loss.backward()
             opt.step()
             steps += 1
-            sums["loss"] += float(loss)
+            sums["loss"] += float(loss.detach())
             for k in ("active", "d_pos", "d_neg"):
                 sums[k] += st[k]
             if progress and rank == 0 and hasattr(bar, "set_postfix"):
