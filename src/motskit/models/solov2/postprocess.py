@@ -5,6 +5,10 @@ dynamic 1x1 conv of the selected kernels over the mask features, mask threshold,
 whose 1/4-scale area is <= their level's stride, maskness rescoring, top `nms_pre`,
 Matrix NMS, `update_thr`, top `max_per_img`, x4 bilinear upsample, crop the padding, resize
 to the original image, binarise. Works on any device and on ONNX outputs (as tensors).
+
+Head labels are mapped to KITTI MOTS classes (config.head_to_mots) before Matrix NMS, and
+unmapped labels are dropped: with a COCO head, car/bus/truck masks of one vehicle then
+suppress each other as one class instead of surviving as duplicates.
 """
 
 from __future__ import annotations
