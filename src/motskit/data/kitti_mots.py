@@ -50,42 +50,35 @@ def read_txt(
     except OSError as e:
         raise MOTSFormatError(f"cannot read: {e.strerror}", path) from None
     ncol = (6, 7) if with_scores else (6,)
-    frames_l, ids_l, cls_l, h_l, w_l, counts, scores, lines = [], [], [], [], [], [], [], []
+    # Fast path: split every line once, convert the numeric columns with numpy; on any
+    # failure fall back to the line-by-line check, which names the offending line.
+    lines, rows = [], []
     for ln, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
-        if not line:
-            continue
-        f = line.split(" ")
-        if len(f) not in ncol:
-            want = " or ".join(str(c) for c in ncol)
-            raise MOTSFormatError(
-                f"expected {want} space-separated fields (frame id class h w rle"
-                f"{' [score]' if with_scores else ''}), got {len(f)}",
-                path, ln,
-            )
+        if line:
+            lines.append(ln)
+            rows.append(line.split(" "))
+    nf = np.fromiter(map(len, rows), dtype=np.int64, count=len(rows))
+    parsed = None
+    if np.isin(nf, ncol).all():
         try:
-            t, oid, c, h, w = (int(v) for v in f[:5])
+            head = np.array([r[:5] for r in rows], dtype=str).reshape(len(rows), 5).astype(np.int64)
+            scores = np.ones(len(rows), dtype=np.float64)
+            has7 = np.flatnonzero(nf == 7)
+            if len(has7):
+                scores[has7] = np.array([rows[i][6] for i in has7], dtype=str).astype(np.float64)
+            ok = ((head[:, 0] >= 0).all() and (head[:, 3] > 0).all() and (head[:, 4] > 0).all()
+                  and (np.isfinite(scores) & (scores >= 0) & (scores <= 1)).all())
+            if ok:
+                parsed = head, scores
         except ValueError:
-            raise MOTSFormatError(f"frame, id, class, h, w must be integers: {line[:60]!r}", path, ln) from None
-        score = 1.0
-        if len(f) == 7:
-            try:
-                score = float(f[6])
-            except ValueError:
-                raise MOTSFormatError(f"score is not a number: {f[6]!r}", path, ln) from None
-            if not (0.0 <= score <= 1.0) or not np.isfinite(score):
-                raise MOTSFormatError(f"score {score} outside [0, 1]", path, ln, t)
-        if t < 0:
-            raise MOTSFormatError(f"negative frame index {t}", path, ln)
-        if h <= 0 or w <= 0:
-            raise MOTSFormatError(f"image size {h}x{w} must be positive", path, ln, t)
-        frames_l.append(t); ids_l.append(oid); cls_l.append(c); h_l.append(h); w_l.append(w)
-        counts.append(f[5]); scores.append(score); lines.append(ln)
-    frames = np.asarray(frames_l, dtype=np.int64)
-    ids = np.asarray(ids_l, dtype=np.int64)
-    classes = np.asarray(cls_l, dtype=np.int64)
-    hs = np.asarray(h_l, dtype=np.int64)
-    ws = np.asarray(w_l, dtype=np.int64)
+            parsed = None
+    if parsed is None:
+        _check_lines_slow(rows, lines, ncol, with_scores, path)  # raises
+        raise MOTSFormatError("could not parse the file", path)  # pragma: no cover (slow check raises)
+    head, scores = parsed
+    frames, ids, classes, hs, ws = (np.ascontiguousarray(head[:, i]) for i in range(5))
+    counts = [r[5] for r in rows]
     if len(frames) and size is None:
         size = (int(hs[0]), int(ws[0]))
     if len(frames):
@@ -122,20 +115,66 @@ def read_txt(
         size = (0, 0)
     n_frames = num_frames if num_frames is not None else (int(frames.max()) + 1 if len(frames) else 0)
     seq_frames: dict[int, Detections] = {}
+    if not len(frames):
+        return Sequence(name or path.stem, size[0], size[1], seq_frames, n_frames)
+    if validate and not ignore_ids:
+        _check_duplicate_ids(frames, ids, lines, path)
     order = np.argsort(frames, kind="stable")
-    bounds = np.flatnonzero(np.diff(frames[order])) + 1 if len(order) else []
-    for grp in np.split(order, bounds) if len(order) else []:
-        t = int(frames[grp[0]])
-        rles = [{"size": [size[0], size[1]], "counts": counts[i]} for i in grp]
-        det = Detections(
-            size[0], size[1], classes[grp], np.asarray(scores)[grp],
-            np.full(len(grp), -1) if ignore_ids else ids[grp], rles=rles,
-        )
-        if validate:
-            _validate_frame(det, [lines[i] for i in grp], path, t, check_ids=not ignore_ids,
-                            check_overlap=not ignore_ids)
+    fs = frames[order]
+    bounds = np.flatnonzero(fs[1:] != fs[:-1]) + 1
+    starts = np.concatenate([[0], bounds]).tolist()
+    stops = np.concatenate([bounds, [len(order)]]).tolist()
+    out_ids = np.full(len(frames), -1, dtype=np.int64) if ignore_ids else ids
+    cls_o, sc_o, id_o = classes[order], scores[order].astype(np.float32), out_ids[order]
+    h0, w0 = size
+    for a, b in zip(starts, stops):
+        t = int(fs[a])
+        grp = order[a:b]
+        rles = [{"size": [h0, w0], "counts": counts[i]} for i in grp.tolist()]
+        det = Detections(h0, w0, cls_o[a:b], sc_o[a:b], id_o[a:b], rles=rles)
+        if validate and not ignore_ids and b - a > 1:
+            _validate_frame(det, [lines[i] for i in grp.tolist()], path, t, check_ids=False, check_overlap=True)
         seq_frames[t] = det
     return Sequence(name or path.stem, size[0], size[1], seq_frames, n_frames)
+
+
+
+def _check_lines_slow(rows, lines, ncol, with_scores, path) -> None:
+    """Line-by-line checks with messages naming the line (only run on bad input)."""
+    for f, ln in zip(rows, lines):
+        line = " ".join(f)
+        if len(f) not in ncol:
+            want = " or ".join(str(c) for c in ncol)
+            raise MOTSFormatError(
+                f"expected {want} space-separated fields (frame id class h w rle"
+                f"{' [score]' if with_scores else ''}), got {len(f)}",
+                path, ln,
+            )
+        try:
+            t, oid, c, h, w = (int(v) for v in f[:5])
+        except ValueError:
+            raise MOTSFormatError(f"frame, id, class, h, w must be integers: {line[:60]!r}", path, ln) from None
+        if len(f) == 7:
+            try:
+                score = float(f[6])
+            except ValueError:
+                raise MOTSFormatError(f"score is not a number: {f[6]!r}", path, ln) from None
+            if not (0.0 <= score <= 1.0) or not np.isfinite(score):
+                raise MOTSFormatError(f"score {score} outside [0, 1]", path, ln, t)
+        if t < 0:
+            raise MOTSFormatError(f"negative frame index {t}", path, ln)
+        if h <= 0 or w <= 0:
+            raise MOTSFormatError(f"image size {h}x{w} must be positive", path, ln, t)
+
+def _check_duplicate_ids(frames, ids, lines, path) -> None:
+    """An id twice in one frame -> error naming both lines (first offending frame)."""
+    order = np.lexsort((ids, frames))
+    f, i = frames[order], ids[order]
+    dup = np.flatnonzero((f[1:] == f[:-1]) & (i[1:] == i[:-1]))
+    if len(dup):
+        t, oid = int(f[dup[0]]), int(i[dup[0]])
+        ln = sorted(lines[k] for k in np.flatnonzero((frames == t) & (ids == oid)))
+        raise MOTSFormatError(f"object id {oid} appears more than once (lines {ln})", path, ln[1], t)
 
 
 def _validate_frame(det: Detections, lines, path, t, check_ids=True, check_overlap=True):

@@ -28,36 +28,58 @@ def rle_totals(counts: list[str]) -> tuple[np.ndarray, np.ndarray]:
     bad = np.flatnonzero((buf < 48) | (buf > 111))
     if len(bad):
         ok[np.searchsorted(cum, bad, side="right")] = False
-    c = buf - np.uint8(48)  # wraps for bad chars; those strings are already flagged
+    c = buf - np.uint8(48)
     ends = (c & 0x20) == 0
-    nonempty = lens > 0
-    str_end = cum[nonempty] - 1
-    ok[np.flatnonzero(nonempty)[~ends[str_end]]] = False  # string ends inside a group
-    ends[str_end] = True  # parse up to the string end regardless
-    end_idx = np.flatnonzero(ends)
+    ne = np.flatnonzero(lens > 0)
+    str_end = cum[ne] - 1
+    ok[ne[~ends[str_end]]] = False
+    ends[str_end] = True
+    end_idx = np.flatnonzero(ends).astype(np.int32)
     ng = len(end_idx)
-    start_idx = np.empty(ng, np.int64)
-    start_idx[0] = 0
-    start_idx[1:] = end_idx[:-1] + 1
-    glen = end_idx - start_idx + 1
-    low = (c & 0x1F).astype(np.int64)
+    # group lengths from consecutive ends
+    glen = np.empty(ng, np.int32)
+    glen[0] = end_idx[0] + 1
+    np.subtract(end_idx[1:], end_idx[:-1], out=glen[1:])
+    gmax = int(glen.max())
+    wide = gmax > 6
+    dt = np.int64 if wide else np.int32
+    low = (c & np.uint8(0x1F)).astype(dt)
+    start_idx = end_idx - (glen - 1)
     x = low[start_idx]
-    for k in range(1, int(glen.max())):
+    for k in range(1, gmax):
         m = np.flatnonzero(glen > k)
         x[m] |= low[start_idx[m] + k] << (5 * k)
-    neg = (c[end_idx] & 0x10) != 0
-    x[neg] -= np.int64(1) << (5 * glen[neg])
-    gs = np.searchsorted(cum, end_idx, side="right")  # string of each group (sorted)
-    first = np.searchsorted(gs, np.arange(n))
-    idx = np.arange(ng) - first[gs]
-    odd = (idx & 1) == 1
-    even = ~odd & (idx >= 2)
-    co = np.cumsum(np.where(odd, x, 0))
-    ce = np.cumsum(np.where(even, x, 0))
-    co0 = np.concatenate([[0], co])[first[gs]]
-    ce0 = np.concatenate([[0], ce])[first[gs]]
-    runs = np.where(odd, co - co0, np.where(even, ce - ce0, x))
-    if (runs < 0).any():
-        ok[np.unique(gs[runs < 0])] = False
-    totals = np.bincount(gs, weights=runs, minlength=n).astype(np.int64)
+    negm = (c[end_idx] & np.uint8(0x10)) != 0
+    x[negm] -= (np.ones(1, dt) << (5 * glen[negm]).astype(dt))
+    # string (non-empty index) of each group, and the group index within its string
+    sc = np.repeat(np.arange(len(ne), dtype=np.int32), lens[ne])
+    gs = sc[end_idx]
+    first = np.empty(len(ne), np.int64)
+    cnt = np.bincount(gs, minlength=len(ne))
+    first[0] = 0
+    np.cumsum(cnt[:-1], out=first[1:])
+    idx = np.arange(ng, dtype=np.int32) - first[gs].astype(np.int32)
+    odd = (idx & 1).astype(bool)
+    even = ~odd
+    is0 = idx == 0
+    even &= ~is0
+    sub_tot = np.zeros(len(ne), np.int64)
+    sub_tot += x[is0]
+    anyneg = x[is0] < 0
+    for sel in (odd, even):
+        xs = x[sel].astype(np.int64)
+        if not len(xs):
+            continue
+        g = gs[sel]
+        cs = np.cumsum(xs)
+        cnt = np.bincount(g, minlength=len(ne))
+        startpos = np.cumsum(cnt) - cnt
+        base = np.concatenate([[0], cs])[startpos]
+        runs = cs - base[g]
+        neg_r = runs < 0
+        if neg_r.any():
+            anyneg[np.unique(g[neg_r])] = True
+        sub_tot += np.bincount(g, weights=runs, minlength=len(ne)).astype(np.int64)
+    totals[ne] = sub_tot
+    ok[ne[anyneg]] = False
     return totals, ok

@@ -1,0 +1,51 @@
+"""`motskit eval`: KITTI MOTS metrics (TrackEval-equal) of a results folder against GT."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from motskit.runinfo import versions
+
+
+def register(sub) -> None:
+    p = sub.add_parser("eval", help="evaluate KITTI MOTS results (sMOTSA, MOTSA, HOTA, IDF1, ...)")
+    p.add_argument("--gt", required=True, help="folder of GT <seq>.txt, or a KITTI MOTS root holding instances_txt/")
+    p.add_argument("--results", required=True, help="folder of result <seq>.txt (one per GT sequence)")
+    p.add_argument("--seqmap", default=None, help="seqmap file (`seq empty first last`): sequences and lengths")
+    p.add_argument("--classes", nargs="+", default=["car", "pedestrian"], help="classes to evaluate")
+    p.add_argument("--json", default=None, help="write all metrics (per class, mean, per sequence) here")
+    p.add_argument("--per-sequence", action="store_true", help="also print one table per sequence")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from motskit.eval import evaluate, load_for_eval
+
+    t0 = time.perf_counter()
+    gt, res = load_for_eval(args.gt, args.results, seqmap=args.seqmap)
+    report = evaluate(gt, res, classes=tuple(args.classes), validate=False)
+    secs = time.perf_counter() - t0
+    n_frames = sum(s.num_frames for s in gt.values())
+    print(f"KITTI MOTS evaluation: {len(gt)} sequence(s), {n_frames} frames ({secs:.2f} s); ratios in %")
+    print(report.format_table())
+    if args.per_sequence:
+        for seq in sorted(report.per_sequence):
+            print(f"\nsequence {seq}")
+            for c in report.classes:
+                v = report.per_sequence[seq][c]
+                print(f"  {c}: sMOTSA {100 * v['sMOTSA']:.2f} MOTSA {100 * v['MOTSA']:.2f} "
+                      f"HOTA {100 * v['HOTA']:.2f} IDF1 {100 * v['IDF1']:.2f} IDS {v['IDS']}")
+    if args.json:
+        out = Path(args.json)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        doc = report.to_json()
+        doc["run"] = {"gt": str(args.gt), "results": str(args.results), "seqmap": args.seqmap,
+                      "classes": list(args.classes), "seconds": secs, "versions": versions()}
+        tmp = out.with_name(out.name + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=2))
+        os.replace(tmp, out)
+        print(f"wrote {out}")
+    return 0
