@@ -77,7 +77,7 @@ class SynthConfig:
     lighting_jitter: float = 0.06
     blur_sigma: float = 0.6
     val_fraction: float = 0.25
-    png_compression: int = 3
+    png_compression: int = 1
 
     def __post_init__(self):
         if self.width < 32 or self.height < 24:

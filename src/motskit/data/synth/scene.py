@@ -521,8 +521,12 @@ class Renderer:
         cfg = plan.cfg
         rng = plan.rng
         H, W = cfg.height, cfg.width
-        self.noise = [rng.normal(0, cfg.noise_sigma, (H + 16, W + 16, 3)).astype(np.int16) for _ in range(2)] \
-            if cfg.noise_sigma > 0 else None
+        self.noise = None
+        if cfg.noise_sigma > 0:  # as (positive, negative) uint8 parts for saturating cv2.add/subtract
+            self.noise = []
+            for _ in range(2):
+                nz = np.rint(rng.normal(0, cfg.noise_sigma, (H + 16, W + 16, 3))).clip(-255, 255)
+                self.noise.append((np.maximum(nz, 0).astype(np.uint8), np.maximum(-nz, 0).astype(np.uint8)))
         self.noise_pick = rng.integers(0, 16, (cfg.frames, 3))
         self.flicker = (1.0 + rng.normal(0, 0.008, cfg.frames)).astype(np.float32)
         self.blur = cfg.blur_sigma
@@ -581,8 +585,8 @@ class Renderer:
         if xa >= xb or ya >= yb:
             return
         m = mask[ya - y0:yb - y0, xa - x0:xb - x0]
-        img[ya:yb, xa:xb][m] = col[ya - y0:yb - y0, xa - x0:xb - x0][m]
-        idm[ya:yb, xa:xb][m] = value
+        np.copyto(img[ya:yb, xa:xb], col[ya - y0:yb - y0, xa - x0:xb - x0], where=m[..., None])
+        np.copyto(idm[ya:yb, xa:xb], np.uint16(value), where=m)
 
     def _shadow(self, img, a: Actor, box):
         x, y, w, h = box
@@ -624,15 +628,13 @@ class Renderer:
                 self._paste(img, idm, x0, y0, col, m, k + 1)
         if self.blur > 0:
             img = cv2.GaussianBlur(img, (0, 0), self.blur)
-        fl = self.flicker[t]
+        fl = float(self.flicker[t])
+        if abs(fl - 1) > 1e-4:
+            img = cv2.convertScaleAbs(img, alpha=fl)
         if self.noise is not None:
             i, dy, dx = self.noise_pick[t]
-            n = self.noise[i % 2][dy:dy + H, dx:dx + W]
-            out = img.astype(np.int16)
-            if abs(fl - 1) > 1e-4:
-                out = (out * fl).astype(np.int16)
-            out += n
-            img = out.clip(0, 255).astype(np.uint8)
+            pos, neg = self.noise[i % 2]
+            img = cv2.subtract(cv2.add(img, pos[dy:dy + H, dx:dx + W]), neg[dy:dy + H, dx:dx + W])
         return img, idm, heights
 
 
@@ -651,7 +653,7 @@ class Annotator:
 
     def __call__(self, idm: np.ndarray, heights: np.ndarray):
         n = len(self.p.actors)
-        counts = np.bincount(idm.ravel(), minlength=n + 1)
+        counts = np.bincount(idm.reshape(-1), minlength=n + 1)
         lut = np.zeros(n + 1, np.uint16)
         present = np.nonzero(counts[1:])[0] + 1
         for k in present:
@@ -669,12 +671,49 @@ class Annotator:
                 self.next_n[a.cls] += 1
                 self.gt_ids[k - 1] = gid
             lut[k] = gid
-        final = lut[idm]
+        final = np.take(lut, idm)
         vals = np.unique(lut[present])
         vals = vals[vals != 0]
         H, W = idm.shape
         if len(vals) == 0:
             return final, Detections.empty(H, W)
-        bitmaps = final[None] == vals[:, None, None]
         classes = np.where(vals == IGNORE_ID, IGNORE, vals // 1000)
-        return final, Detections.from_bitmaps(bitmaps, classes, ids=vals)
+        return final, Detections(H, W, classes, np.ones(len(vals)), vals, rles=idmap_to_rles(final, vals))
+
+
+def idmap_to_rles(idmap: np.ndarray, vals) -> list[dict]:
+    """RLEs (pycocotools compressed, str counts) of `idmap == v` for each v in vals, from
+    the runs of the column-major id map (one pass, no per-object full-frame bitmaps)."""
+    from pycocotools import mask as mask_utils
+
+    h, w = idmap.shape
+    flat = np.ascontiguousarray(idmap.T).ravel()
+    n = flat.size
+    change = np.flatnonzero(flat[1:] != flat[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [n]])
+    segval = flat[starts]
+    vals = np.asarray(vals)
+    keep = np.isin(segval, vals)
+    starts, ends, segval = starts[keep], ends[keep], segval[keep]
+    order = np.argsort(segval, kind="stable")
+    starts, ends, segval = starts[order], ends[order], segval[order]
+    lo = np.searchsorted(segval, vals, "left")
+    hi = np.searchsorted(segval, vals, "right")
+    out = []
+    for v, a, b in zip(vals, lo, hi):
+        s, e = starts[a:b], ends[a:b]
+        counts = np.empty(2 * len(s) + 1, np.int64)
+        if len(s) == 0:
+            counts = np.array([n])
+        else:
+            counts[0] = s[0]
+            counts[1::2] = e - s
+            counts[2:-1:2] = s[1:] - e[:-1]
+            counts[-1] = n - e[-1]
+            if counts[-1] == 0:
+                counts = counts[:-1]
+        r = mask_utils.frPyObjects({"counts": counts.tolist(), "size": [h, w]}, h, w)
+        r["counts"] = r["counts"].decode("ascii")
+        out.append(r)
+    return out
