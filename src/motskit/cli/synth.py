@@ -32,6 +32,7 @@ def register(sub) -> None:
                    help="default | crossing (look-alike pairs that pass or swap) | mixed (val = crossing)")
     p.add_argument("--backgrounds", help="folder of real frames to use as backgrounds")
     p.add_argument("--val-fraction", type=float, dest="val_fraction")
+    p.add_argument("--workers", type=int, default=1, help="sequences rendered in parallel (output unchanged)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -49,7 +50,8 @@ def run(args) -> int:
         cfg = load(SynthConfig, args.config, over)
     except TypeError as e:
         raise ValueError(f"invalid synth config: {e}") from None
-    names = generate(args.out, cfg, progress=not args.quiet, overwrite=args.overwrite)
+    names = generate(args.out, cfg, progress=not args.quiet, overwrite=args.overwrite,
+                     workers=args.workers)
     val = set(cfg.val_sequences())
     print(f"wrote {len(names)} sequences x {cfg.frames} frames ({cfg.width}x{cfg.height}) to {args.out} "
           f"(train {len(names) - len(val)}, val {len(val)})")

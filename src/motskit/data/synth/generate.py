@@ -104,11 +104,18 @@ def _write_sequence(root: Path, cfg: SynthConfig, index: int, name: str, pbar=No
     )
 
 
-def generate(out_dir, config: SynthConfig, progress: bool = True, overwrite: bool = False) -> list[str]:
+def _write_sequence_job(args):
+    root, cfg, index, name = args
+    return name, _write_sequence(root, cfg, index, name)
+
+
+def generate(out_dir, config: SynthConfig, progress: bool = True, overwrite: bool = False,
+             workers: int = 1) -> list[str]:
     """Generate `config.sequences` sequences into `out_dir` (KITTI MOTS layout, see the
     module docstring) and return the sequence names. The data is written to a temporary
     sibling folder and renamed into place when complete. An existing non-empty `out_dir`
-    is an error unless `overwrite`."""
+    is an error unless `overwrite`. `workers` > 1 renders sequences in parallel processes
+    (the output does not depend on it: each sequence has its own generator)."""
     cfg = config
     out = Path(out_dir)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
@@ -127,8 +134,18 @@ def generate(out_dir, config: SynthConfig, progress: bool = True, overwrite: boo
         pbar = tqdm(total=cfg.sequences * cfg.frames, desc="synth", unit="frame")
     try:
         info = {}
-        for i, name in enumerate(names):
-            info[name] = _write_sequence(tmp, cfg, i, name, pbar)
+        if workers > 1 and len(names) > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            jobs = [(tmp, cfg, i, n) for i, n in enumerate(names)]
+            with ProcessPoolExecutor(min(workers, len(names))) as ex:
+                for name, rec in ex.map(_write_sequence_job, jobs):
+                    info[name] = rec
+                    if pbar is not None:
+                        pbar.update(cfg.frames)
+        else:
+            for i, name in enumerate(names):
+                info[name] = _write_sequence(tmp, cfg, i, name, pbar)
         val = set(cfg.val_sequences())
         lengths = {n: cfg.frames for n in names}
         write_seqmap(tmp / "train.seqmap", {n: cfg.frames for i, n in enumerate(names) if i not in val})

@@ -529,6 +529,8 @@ class Renderer:
                 self.noise.append((np.maximum(nz, 0).astype(np.uint8), np.maximum(-nz, 0).astype(np.uint8)))
         self.noise_pick = rng.integers(0, 16, (cfg.frames, 3))
         self.flicker = (1.0 + rng.normal(0, 0.008, cfg.frames)).astype(np.float32)
+        # per-sequence exposure and white balance (overcast / sunny / evening)
+        self.colour = (rng.uniform(0.8, 1.12) * (1 + rng.normal(0, 0.04, 3))).astype(np.float32)
         self.blur = cfg.blur_sigma
         self.vignette = None
         if rng.random() < 0.7:
@@ -628,9 +630,8 @@ class Renderer:
                 self._paste(img, idm, x0, y0, col, m, k + 1)
         if self.blur > 0:
             img = cv2.GaussianBlur(img, (0, 0), self.blur)
-        fl = float(self.flicker[t])
-        if abs(fl - 1) > 1e-4:
-            img = cv2.convertScaleAbs(img, alpha=fl)
+        g = self.colour * float(self.flicker[t])
+        img = cv2.transform(img, np.diag(g).astype(np.float32))
         if self.noise is not None:
             i, dy, dx = self.noise_pick[t]
             pos, neg = self.noise[i % 2]

@@ -144,8 +144,9 @@ def street_background(rng, cam, road) -> np.ndarray:
     heights = rng.uniform(5, 28, 64)
     gaps = rng.random(64) < 0.12
     hues = rng.uniform(0, 360, 64)
-    sats = rng.uniform(0.05, 0.35, 64)
-    vals = rng.uniform(0.35, 0.85, 64)
+    hues = np.where(rng.random(64) < 0.6, rng.uniform(15, 45, 64), hues)  # mostly brick/stone/beige
+    sats = rng.uniform(0.03, 0.25, 64)
+    vals = rng.uniform(0.3, 0.8, 64)
     side = np.where(xx > cx, 1, 0)
     skey = np.where(zf >= road.skyline_z - 1e-3, (xx / (W / 12.0)).astype(np.int64) + 30 * side, 0)
     seg = np.searchsorted(edges, zf).clip(0, 63)
@@ -186,8 +187,8 @@ def street_background(rng, cam, road) -> np.ndarray:
     pave_tex = np.where((tiles & (Z < 30))[..., None], pave_tex * 0.8, pave_tex)
     gcol = np.where(side_m[..., None], pave_tex, gcol)
     road_tex = asphalt * (0.85 + 0.3 * n_low[..., None]) + 6 * n_fine[..., None]
-    patches = smooth_noise(rng, H, W, 12) > 0.7
-    road_tex = np.where(patches[..., None], road_tex * 0.85, road_tex)
+    patches = smooth_noise(rng, H, W, 40) > 0.75
+    road_tex = np.where(patches[..., None], road_tex * 0.93, road_tex)
     gcol = np.where(road_m[..., None], road_tex, gcol)
     # kerbs
     kerb = (np.abs(X - road.left_edge) < 0.15) | (np.abs(X - road.right_edge) < 0.15)
