@@ -137,3 +137,58 @@ def write_case(root, seqs: dict[str, tuple[list[str], list[str]]]) -> tuple[Path
         (root / "gt" / f"{seq}.txt").write_text("".join(s + "\n" for s in g))
         (root / "res" / f"{seq}.txt").write_text("".join(s + "\n" for s in r))
     return root / "gt", root / "res"
+
+
+def generate_grid_sequence(rng: np.random.Generator, num_frames: int, rows: int = 4, cols: int = 8,
+                           block: int = 4, p_obj: float = 0.6):
+    """Block-grid case full of exact ties: GT objects are horizontal pairs of blocks; the
+    tracker outputs the pair, one block (IoU exactly 0.5), both blocks as two masks (two
+    IoU-0.5 candidates, so matching needs the Hungarian solver), or nothing, plus FPs in
+    empty slots and inside ignore slots; ids are noisy, classes sometimes swapped.
+    Returns (gt_lines, tracker_lines, (h, w))."""
+    h, w = rows * block, cols * block
+    slots = [(r, c) for r in range(rows) for c in range(0, cols - 1, 2)]
+    slot_cls = {s: int(rng.choice([1, 2, 10], p=[0.45, 0.45, 0.1])) for s in slots}
+    gt_lines, tr_lines = [], []
+    for t in range(num_frames):
+        gmap = np.zeros((h, w), np.int32)
+        tmap = np.zeros((h, w), np.int32)
+        tcls = {}
+        used = set()
+
+        def new_id(pref):
+            i = pref
+            while i in used:
+                i = int(rng.integers(1, 60))
+            used.add(i)
+            return i
+
+        for k, (r, c) in enumerate(slots):
+            y0, y1 = r * block, (r + 1) * block
+            xa, xb, xc = c * block, (c + 1) * block, (c + 2) * block
+            cls = slot_cls[(r, c)]
+            present = rng.random() < p_obj
+            if present:
+                gid = 10000 if cls == 10 else cls * 1000 + k
+                gmap[y0:y1, xa:xc] = gid
+            u = rng.random()
+            oc = cls if cls != 10 else int(rng.integers(1, 3))
+            if rng.random() < 0.1:
+                oc = 3 - oc
+            pref = k + 1 if rng.random() < 0.85 else int(rng.integers(1, 60))
+            if (present or cls == 10) and u < 0.45:
+                i = new_id(pref); tmap[y0:y1, xa:xc] = i; tcls[i] = oc
+            elif present and u < 0.6:
+                i = new_id(pref); tmap[y0:y1, xa:xb] = i; tcls[i] = oc
+            elif present and u < 0.75:
+                i = new_id(pref); tmap[y0:y1, xa:xb] = i; tcls[i] = oc
+                j = new_id(int(rng.integers(1, 60))); tmap[y0:y1, xb:xc] = j; tcls[j] = oc
+            elif not present and u < 0.2:
+                i = new_id(pref); tmap[y0:y1, xb:xc] = i; tcls[i] = oc
+        for mp, out, is_gt in ((gmap, gt_lines, True), (tmap, tr_lines, False)):
+            vals = np.unique(mp)
+            vals = vals[vals != 0]
+            for v, cnt in zip(vals, _encode_idmap(mp, vals)):
+                cl = (10 if v == 10000 else v // 1000) if is_gt else tcls[int(v)]
+                out.append(f"{t} {v} {cl} {h} {w} {cnt}")
+    return gt_lines, tr_lines, (h, w)
