@@ -106,3 +106,9 @@ def compare_with_trackeval(oracle, tmp_path):
         return te
 
     return run
+
+
+@pytest.fixture
+def writer():
+    """write_sequences(folder, {name: Sequence}) -> folder."""
+    return write_sequences
