@@ -249,17 +249,28 @@ def test_small_policy_drop_has_no_ignore(tmp_path):
 
 
 def test_backgrounds_folder(tmp_path):
+    """Real frames as backgrounds: where no object is drawn, the frame is the given image
+    (up to the sequence's exposure / white balance gain)."""
     bgdir = tmp_path / "bg"
     bgdir.mkdir()
-    cv2.imwrite(str(bgdir / "a.png"), np.full((50, 100, 3), (10, 200, 30), np.uint8))
+    bg = np.zeros((64, 160, 3), np.uint8)
+    bg[:, :80] = (10, 200, 30)
+    bg[:, 80:] = (200, 40, 120)
+    bg[20:40] //= 2
+    cv2.imwrite(str(bgdir / "a.png"), bg)
     cfg = SynthConfig(width=160, height=64, frames=3, sequences=1, seed=0, backgrounds=str(bgdir),
                       noise_sigma=0, blur_sigma=0, density=0.2, occluder_prob=0.0)
     generate(tmp_path / "d", cfg, progress=False)
-    img = cv2.imread(str(tmp_path / "d" / "training" / "image_02" / "0000" / "000000.png"))
+    img = cv2.imread(str(tmp_path / "d" / "training" / "image_02" / "0000" / "000000.png")).astype(float)
     ins = cv2.imread(str(tmp_path / "d" / "instances" / "0000" / "000000.png"), cv2.IMREAD_UNCHANGED)
-    bgpx = img[ins == 0].astype(int)
-    close = np.abs(bgpx - [10, 200, 30]).max(axis=1) <= 40
-    assert close.mean() > 0.8
+    free = ins == 0
+    for c in range(3):
+        r = np.corrcoef(img[..., c][free], bg[..., c][free].astype(float))[0, 1]
+        assert r > 0.9, (c, r)
+    with pytest.raises(ValueError, match="no .png"):
+        generate(tmp_path / "e", SynthConfig(width=160, height=64, frames=1, sequences=1,
+                                             backgrounds=str(tmp_path / "d" / "instances_txt")), progress=False)
+    assert not (tmp_path / "e").exists()
 
 
 def test_config_yaml_and_errors(tmp_path):

@@ -166,6 +166,9 @@ class Planner:
         self.car_frac = float(np.clip(rng.beta(4 * cfg.car_fraction + 0.5, 4 * (1 - cfg.car_fraction) + 0.5), 0, 1)) \
             if 0 < cfg.car_fraction < 1 else cfg.car_fraction
         self.min_h = cfg.min_height_frac * cfg.height
+        # stream weights: the car/pedestrian mix of this sequence relative to the default 0.6
+        self.car_w = self.car_frac / 0.6
+        self.ped_w = (1.0 - self.car_frac) / 0.4
         self.min_occ_z = 0.0
 
     # -- actor construction
@@ -254,7 +257,7 @@ class Planner:
         # oncoming cars (lanes -7, -3.5): from 95 m to the camera, one speed per lane
         for lane in (-7.0, -3.5):
             v = self._speed(CAR, (8, 15))
-            for t0 in self._arrivals(0.03, -95.0 / v * fps, min_gap=15):
+            for t0 in self._arrivals(0.035 * self.car_w, -95.0 / v * fps, min_gap=15):
                 X, Z = self._lin(t0, lane + rng.normal(0, 0.2), 95.0, 0.0, -v, 0.05,
                                  lambda X, Z: Z > Z_MIN)
                 self._new_actor(CAR, X, Z, "oncoming", walking=False)
@@ -265,12 +268,12 @@ class Planner:
                              lambda X, Z: (Z > 6) & (Z < 100))
             self._new_actor(CAR, X, Z, "ahead", walking=False)
         # parked cars (right parking strip) and standing pedestrians
-        n_park = rng.poisson(3.0 * self.cfg.density)
+        n_park = rng.poisson(4.0 * self.cfg.density * self.car_w)
         for z in np.sort(rng.uniform(6, 80, n_park)):
             X = np.full(T, 4.35 + rng.normal(0, 0.1))
             self._new_actor(CAR, X, np.full(T, z), "parked", walking=False,
                             view=np.full(T, REAR if rng.random() < 0.8 else FRONT))
-        for _ in range(rng.poisson(1.0 * self.cfg.density)):
+        for _ in range(rng.poisson(0.7 * self.cfg.density * self.ped_w)):
             side = rng.choice([-1, 1])
             xw = rng.uniform(road.right_edge + 0.5, road.right_edge + road.sidewalk - 0.3) if side > 0 \
                 else rng.uniform(road.left_edge - road.sidewalk + 0.3, road.left_edge - 0.5)
@@ -282,13 +285,13 @@ class Planner:
         if road.crossing_z is not None:
             for lane_dz, sgn in ((-1.75, 1), (1.75, -1)):
                 v = self._speed(CAR, (5, 12))
-                for t0 in self._arrivals(0.02, -90, min_gap=20):
+                for t0 in self._arrivals(0.02 * self.car_w, -90, min_gap=20):
                     z = road.crossing_z + lane_dz + 2.5
                     xs = -sgn * (cam.half_width_m(z) + 6)
                     X, Z = self._lin(t0, xs, z, sgn * v, 0.0, 0.1, lambda X, Z: np.abs(X) < cam.half_width_m(Z) + 8)
                     self._new_actor(CAR, X, Z, "cross_traffic", walking=False)
         # pedestrians crossing the view laterally
-        for t0 in self._arrivals(0.02, -250):
+        for t0 in self._arrivals(0.007 * self.ped_w, -250):
             z = rng.uniform(6, 30)
             sgn = rng.choice([-1, 1])
             v = self._speed(PEDESTRIAN)
@@ -298,7 +301,7 @@ class Planner:
             self._new_actor(PEDESTRIAN, X, Z, "ped_crossing")
         # pedestrians walking along the sidewalks
         for side in (-1, 1):
-            for t0 in self._arrivals(0.02, -300):
+            for t0 in self._arrivals(0.0045 * self.ped_w, -300):
                 xw = rng.uniform(road.right_edge + 0.4, road.right_edge + road.sidewalk - 0.4) if side > 0 \
                     else rng.uniform(road.left_edge - road.sidewalk + 0.4, road.left_edge - 0.4)
                 away = rng.random() < 0.5
@@ -480,7 +483,7 @@ class Planner:
         sgn = rng.choice([-1, 1])
         t = np.arange(T, dtype=np.float64)
         out = []
-        app1 = _appearance(rng, cls) if lookalike else None
+        app1 = _appearance(rng, cls, avoid_hue=float(rng.uniform(0, 360))) if lookalike else None
         for k, (c, z, v, p, d) in enumerate(((cls, z1, v1, p1, sgn), (cls2, z2, v2, p2, -sgn))):
             Xm = cam.x_to_world(x_m, z)
             if kind == "swap":

@@ -39,8 +39,14 @@ def random_palette(rng, kind: str, avoid_hue: float | None = None) -> tuple[np.n
     differ in appearance) and a saturated, clearly different colour.
     """
     if avoid_hue is not None:
+        # saturated main colour far from avoid_hue, second colour of a nearby hue, so the
+        # object's overall colour is unmistakably its own
         hue = (avoid_hue + rng.uniform(120, 240)) % 360
-        main = hsv_bgr(hue, rng.uniform(0.6, 0.95), rng.uniform(0.55, 0.95))
+        sat, val = rng.uniform(0.6, 0.95), rng.uniform(0.6, 0.95)
+        main = hsv_bgr(hue, sat, val)
+        second = hsv_bgr((hue + rng.uniform(-25, 25)) % 360, sat, val * rng.uniform(0.55, 0.8))
+        accent = hsv_bgr(rng.uniform(0, 360), rng.uniform(0.5, 1.0), rng.uniform(0.5, 1.0))
+        return np.stack([main, second, accent]).clip(0, 255), float(hue)
     elif kind == "car" and rng.random() < 0.8:
         main = CAR_PAINTS[rng.choice(len(CAR_PAINTS), p=CAR_PAINT_P)] + rng.normal(0, 8, 3)
         hue = float(cv2.cvtColor(main.clip(0, 255).astype(np.uint8)[None, None], cv2.COLOR_BGR2HSV)[0, 0, 0]) * 2
