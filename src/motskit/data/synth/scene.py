@@ -556,12 +556,53 @@ class Renderer:
             return None
         return x, y, w, h
 
+    def _car_oblique(self, a: Actor, t: int, box):
+        """A car seen from behind/front off the optical axis: its end face plus the side
+        that faces the camera, warped in perspective towards the vanishing point."""
+        x, y, w, h = box
+        p, cam = a.params, self.cam
+        X, Z = float(a.X[t]), float(a.Z[t])
+        L = p["length"]
+        xs = X + p["width"] / 2 if X < 0 else X - p["width"] / 2  # the side plane facing the axis
+        xn = cam.cx + cam.f * xs / Z
+        xf = cam.cx + cam.f * xs / (Z + L)
+        yfb = cam.horizon_y + cam.f * cam.cam_h / (Z + L)
+        hf = cam.f * p["height"] / (Z + L)
+        xmin, xmax = min(x - w / 2, xf), max(x + w / 2, xf)
+        x0, y0 = int(np.floor(xmin)) - 1, int(np.floor(y - h)) - 1
+        canvas = np.zeros((int(np.ceil(h)) + 3, int(np.ceil(xmax - xmin)) + 3), np.uint8)
+        front = int(a.view[t]) == FRONT
+        sh.draw_car_end(canvas, p, x - w / 2 - x0, y - h - y0, w, h, front=front)
+        sw = max(4, int(np.ceil(h * L / p["height"])))
+        sh_ = max(4, int(np.ceil(h)))
+        side = np.zeros((sh_ + 2, sw + 2), np.uint8)
+        sh.draw_car_side(side, p, 1, 1, sw, sh_)
+        rear_e = [(1, 1), (1, sh_ + 1)]
+        front_e = [(sw + 1, 1), (sw + 1, sh_ + 1)]
+        near = [(xn - x0, y - h - y0), (xn - x0, y - y0)]
+        far = [(xf - x0, yfb - hf - y0), (xf - x0, yfb - y0)]
+        src = np.float32(front_e + rear_e) if front else np.float32(rear_e + front_e)
+        dst = np.float32(near + far)
+        M = cv2.getPerspectiveTransform(src, dst)
+        warped = cv2.warpPerspective(side, M, (canvas.shape[1], canvas.shape[0]), flags=cv2.INTER_NEAREST,
+                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        side_px = (warped > 0) & (canvas == 0)
+        canvas[side_px] = warped[side_px]
+        return x0, y0, canvas, side_px
+
     def sprite(self, a: Actor, t: int, box):
         x, y, w, h = box
+        v = int(a.view[t])
+        if a.cls == CAR and v in (REAR, FRONT) and abs(a.X[t]) > a.params["width"] / 2 + 0.2:
+            x0, y0, canvas, side_px = self._car_oblique(a, t, box)
+            col = sh.colourise(canvas, a.lut, a.sheet, a.legs_sheet)
+            col[side_px] *= 0.8
+            rows = np.linspace(1.12, 0.82, canvas.shape[0], dtype=np.float32)[:, None, None]
+            col = (col * (rows * a.gain[t])).clip(0, 255).astype(np.uint8)
+            return x0, y0, col, canvas > 0
         x0, y0 = int(np.floor(x - w / 2)) - 1, int(np.floor(y - h)) - 1
         canvas = np.zeros((int(np.ceil(h)) + 3, int(np.ceil(w)) + 3), np.uint8)
         ox, oy = x - w / 2 - x0, y - h - y0
-        v = int(a.view[t])
         if a.cls == CAR:
             if v in (SIDE_R, SIDE_L):
                 sh.draw_car_side(canvas, a.params, ox, oy, w, h)
