@@ -223,7 +223,13 @@ def write_txt(path, frames: dict[int, Detections], with_scores: bool = False) ->
             continue
         if (det.ids < 0).any():
             raise ValueError(f"{path}: frame {t}: detections without ids cannot be written as tracks")
-        det = det.disjoint()
+        uniq, cnt = np.unique(det.ids, return_counts=True)
+        if (cnt > 1).any():
+            raise ValueError(f"{path}: frame {t}: track id {int(uniq[cnt > 1][0])} given to more than one mask")
+        if len(det) > 1 and mk.rle_area([mk.rle_merge(det.get_rles())])[0] == det.areas.sum():
+            det = det.select(det.areas > 0)  # already disjoint: no decode needed
+        else:
+            det = det.disjoint()
         lines.extend(format_lines(t, det, with_scores))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
