@@ -197,9 +197,11 @@ def run_tracking(cfg: PipelineConfig, source, out_dir, sequences=None, max_frame
                  video: bool = True, progress: bool = True) -> dict:
     """Track a video, an image folder, or every sequence of a KITTI MOTS root."""
     source = Path(source)
+    if not source.exists():
+        raise FileNotFoundError(f"{source}: no such video, image folder or KITTI MOTS root")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     pipe = MOTSPipeline.from_config(cfg)
+    out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
     if source.is_dir() and is_kitti_root(source):
         layout = km.KittiMOTSLayout(source)

@@ -1,0 +1,106 @@
+"""End-to-end pipeline: segment -> embed -> track -> KITTI MOTS txt -> eval."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from motskit.cli.main import main
+from motskit.data import kitti_mots as km
+from motskit.data.classes import IGNORE
+from motskit.data.synth import SynthConfig, generate
+from motskit.eval import evaluate, load_for_eval
+from motskit.pipeline import MOTSPipeline, track_one
+from motskit.sources import iter_frames
+from motskit.tracking import Tracker, load_tracker_config
+
+
+@pytest.fixture(scope="module")
+def synth_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("synth")
+    generate(root, SynthConfig(width=320, height=96, frames=12, sequences=1, seed=5), progress=False,
+             overwrite=True)
+    return root
+
+
+class OracleSegmenter:
+    """Returns the ground-truth masks of each frame (ids stripped), scores descending
+    with the mask area so that the pipeline's behaviour is fully determined."""
+
+    def __init__(self, seq):
+        self.seq, self.t = seq, 0
+
+    def predict(self, images):
+        det = self.seq.frame(self.t)
+        self.t += 1
+        det = det.select(det.classes != IGNORE)
+        det.ids = np.full(len(det), -1)
+        det.scores = (0.5 + 0.5 * det.areas / max(1, det.areas.max())).astype(np.float32)
+        return [det]
+
+
+def test_oracle_detections_give_perfect_detection_scores(synth_root, tmp_path):
+    layout = km.KittiMOTSLayout(synth_root)
+    seq = layout.load_gt("0000")
+    n_gt = sum(int((d.classes != IGNORE).sum()) for d in seq.frames.values())
+    pipe = MOTSPipeline(OracleSegmenter(seq), Tracker(load_tracker_config("default")))
+    out = tmp_path / "res"
+    n = track_one(pipe, layout.image_dir / "0000", out / "0000.txt", progress=False)
+    assert n == 12
+    gt, res = load_for_eval(synth_root, out)
+    rep = evaluate(gt, res)
+    tp = rep.combined["car"]["TP"] + rep.combined["pedestrian"]["TP"]
+    fp = rep.combined["car"]["FP"] + rep.combined["pedestrian"]["FP"]
+    assert tp == n_gt and fp == 0
+    assert rep.combined["car"]["MOTSP"] == pytest.approx(1.0)
+    timings = pipe.timer.summary()
+    assert set(timings) == {"segmentation", "association"} and timings["association"]["n"] == 12
+
+
+def _tiny_checkpoints(tmp_path):
+    import torch
+
+    from motskit.models.pointtrack import EmbedderConfig, save_checkpoint
+    from motskit.models.pointtrack.embedder import build_model
+    from motskit.models.solov2 import SOLOv2, preset, save_segmenter
+
+    torch.manual_seed(0)
+    cfg = preset("tiny", test_scale=(320, 96))
+    seg = save_segmenter(SOLOv2(cfg), tmp_path / "seg.pt")
+    ecfg = EmbedderConfig()
+    emb = save_checkpoint(tmp_path / "emb.pt", build_model(ecfg), ecfg)
+    return seg, emb
+
+
+def test_track_cli_is_deterministic_and_records_the_run(synth_root, tmp_path):
+    seg, emb = _tiny_checkpoints(tmp_path)
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"out{k}"
+        rc = main(["track", str(synth_root), "--out", str(out), "--segmenter", str(seg), "--embedder", str(emb),
+                   "--quiet", "--max-frames", "4"])
+        assert rc == 0
+        outs.append(out)
+    a, b = ((o / "0000.txt").read_bytes() for o in outs)
+    assert a == b
+    km.read_txt(outs[0] / "0000.txt")  # valid, disjoint
+    rec = json.loads((outs[0] / "run.json").read_text())
+    assert rec["seed"] == 0 and rec["config"]["pipeline"]["embedder"] == str(emb)
+    assert "versions" in rec and rec["frames"] == {"0000": 4}
+    assert (outs[0] / "0000_overlay.mp4").stat().st_size > 0
+    t = json.loads((outs[0] / "timings.json").read_text())
+    assert t["segmentation"]["n"] == 4
+
+
+def test_track_cli_bad_source_fails_cleanly(tmp_path, capsys):
+    rc = main(["track", str(tmp_path / "nope.mp4"), "--out", str(tmp_path / "o"), "--quiet"])
+    assert rc == 1
+    assert "nope.mp4" in capsys.readouterr().err
+
+
+def test_video_source_reads_real_video(real_data):
+    frames = list(iter_frames(real_data / "videos" / "bikes.mp4", max_frames=3))
+    assert [t for t, _ in frames] == [0, 1, 2]
+    assert frames[0][1].shape == (272, 640, 3) and frames[0][1].dtype == np.uint8
