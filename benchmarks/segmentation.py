@@ -5,7 +5,8 @@ CUDA when present, torch only).
 Stages, each timed separately per frame (mean, std, min over --iters runs after --warmup):
   pre   BGR uint8 frame -> resized, normalised, padded batch (768x232 -> 768x256 for the light
         scale; 1333x402 -> 1344x416 for R50)
-  net   backbone + FPN + heads (torch eager, or the exported ONNX graph in onnxruntime)
+  net   backbone + FPN + heads (torch eager, or the exported ONNX graph in onnxruntime);
+        on the CPU the two are timed in alternation so a changing shared load hits both
   post  points NMS, dynamic conv, Matrix NMS, mask resize to 1242x375 -- measured on outputs
         of the same network with the category bias raised so every local maximum passes the
         score threshold (the nms_pre=500 / max_per_img=100 worst case; random-init weights
@@ -56,6 +57,26 @@ def timeit(fn, warmup: int, iters: int, sync=None) -> dict:
             "min_ms": float(a.min()), "n": len(a)}
 
 
+def timeit_interleaved(fns: dict, warmup: int, iters: int) -> dict:
+    """Time several callables in alternation (a, b, a, b, ...) so that a shared, changing
+    CPU load hits them alike; returns timeit-style stats per name."""
+    for f in fns.values():
+        for _ in range(warmup):
+            f()
+    ts = {k: [] for k in fns}
+    for _ in range(iters):
+        for k, f in fns.items():
+            t = time.perf_counter()
+            f()
+            ts[k].append((time.perf_counter() - t) * 1000)
+    out = {}
+    for k, v in ts.items():
+        a = np.array(v)
+        out[k] = {"mean_ms": float(a.mean()), "std_ms": float(a.std(ddof=1)) if len(a) > 1 else 0.0,
+                  "min_ms": float(a.min()), "n": len(a)}
+    return out
+
+
 def bench_model(name: str, args, device: str, tmp: Path) -> dict:
     torch.manual_seed(args.seed)
     cfg = preset(name)
@@ -87,7 +108,11 @@ def bench_model(name: str, args, device: str, tmp: Path) -> dict:
         got = seg(x)
         res["onnx_max_abs_diff"] = max(float((a - b).abs().max()) for a, b in zip(
             [*ref.cate_preds, *ref.kernel_preds, ref.mask_feats], [*got.cate_preds, *got.kernel_preds, got.mask_feats]))
-        res["net_onnx"] = timeit(lambda: seg(x), args.warmup, args.iters)
+        with torch.no_grad():
+            pair = timeit_interleaved({"torch": lambda: model(batch), "onnx": lambda: seg(x)},
+                                      args.warmup, args.iters)
+        res["net_torch"], res["net_onnx"] = pair["torch"], pair["onnx"]
+        res["total_torch_ms"] = res["pre"]["mean_ms"] + res["net_torch"]["mean_ms"] + res["post"]["mean_ms"]
         res["total_onnx_ms"] = res["pre"]["mean_ms"] + res["net_onnx"]["mean_ms"] + res["post"]["mean_ms"]
     return res
 
