@@ -18,6 +18,8 @@ import cv2
 
 from motskit.data.kitti_mots import format_lines
 from motskit.data.synth import SequenceRun, SynthConfig, generate
+from motskit.data.synth.generate import png_params
+from motskit.runinfo import versions
 
 
 def main() -> None:
@@ -50,13 +52,14 @@ def main() -> None:
         t_rle += d - c
         n_masks += len(lines)
         frames.append((img, final))
-    params = [cv2.IMWRITE_PNG_COMPRESSION, cfg.png_compression]
+    params = png_params(cfg)
     with tempfile.TemporaryDirectory() as tmp:
         a = time.perf_counter()
         for t, (img, final) in enumerate(frames):
             cv2.imwrite(f"{tmp}/i{t:06d}.png", img, params)
             cv2.imwrite(f"{tmp}/m{t:06d}.png", final, params)
         t_write = time.perf_counter() - a
+        versions()  # the run record imports torch & co. once; keep that out of the timing
         a = time.perf_counter()
         generate(Path(tmp) / "full", cfg, progress=False)
         t_full = time.perf_counter() - a

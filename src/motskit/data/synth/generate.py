@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -70,27 +72,44 @@ class SequenceRun:
         return out
 
 
+def _imwrite(path: Path, arr: np.ndarray, params) -> None:
+    if not cv2.imwrite(str(path), arr, params):
+        raise OSError(f"cannot write {path}")
+
+
+def png_params(cfg: SynthConfig) -> list[int]:
+    """zlib level and the RLE strategy: on noisy frames it is both faster and smaller than
+    the default filter strategy (standard PNG either way)."""
+    return [cv2.IMWRITE_PNG_COMPRESSION, int(cfg.png_compression), cv2.IMWRITE_PNG_STRATEGY,
+            cv2.IMWRITE_PNG_STRATEGY_RLE]
+
+
 def _write_sequence(root: Path, cfg: SynthConfig, index: int, name: str, pbar=None) -> dict:
     run = SequenceRun(cfg, index)
     img_dir = root / "training" / "image_02" / name
     png_dir = root / "instances" / name
     img_dir.mkdir(parents=True, exist_ok=True)
     png_dir.mkdir(parents=True, exist_ok=True)
-    params = [cv2.IMWRITE_PNG_COMPRESSION, int(cfg.png_compression)]
+    params = png_params(cfg)
     lines: list[str] = []
     n_masks = {CAR: 0, PEDESTRIAN: 0, 10: 0}
-    for t in range(cfg.frames):
-        img, final, det = run.frame(t)
-        if not cv2.imwrite(str(img_dir / f"{t:06d}.png"), img, params):
-            raise OSError(f"cannot write {img_dir / f'{t:06d}.png'}")
-        if not cv2.imwrite(str(png_dir / f"{t:06d}.png"), final, params):
-            raise OSError(f"cannot write {png_dir / f'{t:06d}.png'}")
-        if len(det):
-            lines.extend(format_lines(t, det))
-            for c in det.classes:
-                n_masks[int(c)] += 1
-        if pbar is not None:
-            pbar.update(1)
+    # PNG encoding releases the GIL: two writer threads overlap it with rendering
+    pending: deque = deque()
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for t in range(cfg.frames):
+            img, final, det = run.frame(t)
+            pending.append(pool.submit(_imwrite, img_dir / f"{t:06d}.png", img, params))
+            pending.append(pool.submit(_imwrite, png_dir / f"{t:06d}.png", final, params))
+            while len(pending) > 8:
+                pending.popleft().result()
+            if len(det):
+                lines.extend(format_lines(t, det))
+                for c in det.classes:
+                    n_masks[int(c)] += 1
+            if pbar is not None:
+                pbar.update(1)
+        while pending:
+            pending.popleft().result()
     txt = root / "instances_txt" / f"{name}.txt"
     txt.parent.mkdir(parents=True, exist_ok=True)
     txt.write_text("".join(s + "\n" for s in lines), encoding="ascii")
