@@ -10,6 +10,7 @@ car:
   gate: true
   gate_base: 0.6
   gate_growth: 0.3
+  gate_new: 0.0
   gate_max_area_ratio: 3.0
   motion: true
   iou_motion: true
@@ -30,6 +31,7 @@ pedestrian:
   gate: true
   gate_base: 0.6
   gate_growth: 0.3
+  gate_new: 0.0
   gate_max_area_ratio: 3.0
   motion: true
   iou_motion: true

@@ -10,6 +10,7 @@ car:
   gate: false
   gate_base: 1.0
   gate_growth: 0.5
+  gate_new: 0.0
   gate_max_area_ratio: 0.0
   motion: false
   iou_motion: false
@@ -30,6 +31,7 @@ pedestrian:
   gate: false
   gate_base: 1.0
   gate_growth: 0.5
+  gate_new: 0.0
   gate_max_area_ratio: 0.0
   motion: false
   iou_motion: false

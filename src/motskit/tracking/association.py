@@ -96,6 +96,16 @@ def embedding_distance(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray
     return np.sqrt(np.maximum(d2, 0.0))
 
 
+def similarity(p, iou: np.ndarray, emb_dist: np.ndarray | None, centre_dist_norm: np.ndarray | None):
+    """sim = s * (o - D) + w * IoU - centre_weight * centre distance / size (D = 0 without
+    embeddings), with p a ClassParams."""
+    d = 0.0 if emb_dist is None else emb_dist
+    sim = p.emb_scale * (p.emb_offset - d) + p.iou_weight * iou
+    if p.centre_weight and centre_dist_norm is not None:
+        sim = sim - p.centre_weight * centre_dist_norm
+    return sim
+
+
 def solve(sim: np.ndarray, valid: np.ndarray) -> list[tuple[int, int]]:
     """Hungarian assignment maximising total similarity over valid pairs only.
 

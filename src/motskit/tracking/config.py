@@ -43,6 +43,7 @@ class ClassParams:
     gate: bool = False
     gate_base: float = 1.0  # limit for a gap of 1 frame
     gate_growth: float = 0.5  # added per further frame of gap
+    gate_new: float = 0.0  # gate_base for tracks seen once (velocity unknown); 0: gate_base
     gate_max_area_ratio: float = 0.0  # reject pairs whose areas differ by more (0: off)
     # constant-velocity model of centre and scale
     motion: bool = False  # predict the centre (gate) forward by velocity * gap

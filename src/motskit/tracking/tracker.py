@@ -127,7 +127,10 @@ class Tracker:
         dist = np.sqrt(((dc[:, None, :] - pc[None, :, :]) ** 2).sum(-1))
         valid = np.ones((len(di), m), dtype=bool)
         if p.gate:
-            limit = psize * (p.gate_base + p.gate_growth * (gap - 1))
+            base = np.full(m, p.gate_base)
+            if p.gate_new > 0:
+                base[[tr.velocity is None for tr in tracks]] = p.gate_new
+            limit = psize * (base + p.gate_growth * (gap - 1))
             valid &= dist <= limit[None, :]
         if p.gate_max_area_ratio > 0:
             ta = np.array([tr.area for tr in tracks], dtype=np.float64)
@@ -137,15 +140,12 @@ class Tracker:
         ta_i = np.array([tr.area for tr in tracks], dtype=np.int64)
         iou = A.pairwise_iou([crops[k] for k in di], boxes[di], areas[di],
                              [tr.crop for tr in tracks], tb, ta_i, shift, candidates=valid)
-        sim = p.iou_weight * iou
         dists = None
         if emb is not None:
             tem = [tr.embedding for tr in tracks]
             if all(e is not None for e in tem):
                 dists = A.embedding_distance(emb[sel[di]], np.stack(tem))
-        sim = sim + p.emb_scale * (p.emb_offset - (0.0 if dists is None else dists))
-        if p.centre_weight:
-            sim = sim - p.centre_weight * dist / np.maximum(psize, 1.0)[None, :]
+        sim = A.similarity(p, iou, dists, dist / np.maximum(psize, 1.0)[None, :])
         valid &= sim > p.threshold
         if p.min_iou > 0:
             valid &= iou >= p.min_iou

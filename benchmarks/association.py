@@ -1,0 +1,387 @@
+"""Association benchmark on real trajectories (PointTrack's KITTI MOTS test-set output).
+
+Pseudo ground truth: PointTrack's masks with its ids split at temporal gaps into clean
+tracklets (the files reuse ids across gaps). Detections: the pseudo-GT damaged as a detector
+would -- missed masks, occlusion gaps of several frames, a few pixels of jitter (masks
+shifted), false positives (real masks from other frames, moved, living 1-3 frames) with
+overlapping score ranges -- ids stripped. Each tracker re-tracks the detections (geometry
+only: no images) and is scored against the pseudo-GT with motskit.eval (TrackEval when
+motskit.eval is not importable). The oracle outputs the same detections with the true ids.
+
+Sequences are split: `default` was tuned on the TUNE sequences only; the tables report the
+others (REPORT). Timings: tracker.update per frame with masks already decoded (decoding
+reported separately); `ms@30` is the mean over frames with 25-35 detections.
+
+    python benchmarks/association.py [--quick] [--split report|tune|all] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from motskit.data import kitti_mots
+from motskit.data import masks as mk
+from motskit.data.containers import Detections, Sequence
+from motskit.tracking import Tracker, TrackerConfig, load_tracker_config
+from motskit.tracking.config import ClassParams
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_ROOT = REPO.parent / "shared" / "data" / "real" / "pointtrack_kitti_mots_test"
+CLASSES = {"car": 1, "pedestrian": 2}
+TUNE = {"car": ["0000", "0001", "0002", "0003", "0004", "0005"],
+        "pedestrian": ["0000", "0002", "0003", "0004"]}
+METRICS = ("HOTA", "AssA", "DetA", "sMOTSA", "IDS", "IDF1")
+
+
+def baseline_config() -> TrackerConfig:
+    """IoU-only Hungarian: last-mask IoU >= 0.3, immediate birth, keep-alive 30, no gate."""
+    p = dict(emb_scale=0.0, emb_offset=0.0, iou_weight=1.0, threshold=0.0, min_iou=0.3, keep_alive=30)
+    return TrackerConfig(car=ClassParams(**p), pedestrian=ClassParams(**p))
+
+
+# ---- data ----------------------------------------------------------------------------
+
+
+def pseudo_gt(seq: Sequence, cls: int, link_gap: int = 3, link_jump: float = 1.0,
+              first_jump: float = 2.0) -> Sequence:
+    """Split PointTrack's ids into clean tracklets with fresh ids (cls*1000 + k, or beyond).
+
+    The files reuse ids, across gaps and even between consecutive frames, for other objects.
+    Two successive appearances of one id (gap g frames) stay one tracklet only if
+    g <= link_gap and the centre of mass lies within link_jump * g * sqrt(area) of where the
+    tracklet's last step velocity puts it (first_jump * g * sqrt(area) of the last centre
+    when the tracklet has only one mask so far).
+    """
+    last: dict[int, tuple] = {}
+    k = 0
+    frames = {}
+    for t in sorted(seq.frames):
+        d = seq.frames[t]
+        cen = mk.mask_centres(mk.decode(d.rles, (d.height, d.width))).astype(np.float64)
+        area = mk.rle_area(d.rles)
+        ids = np.zeros(len(d), dtype=np.int64)
+        for j, oid in enumerate(d.ids):
+            oid = int(oid)
+            prev = last.get(oid)
+            link, vel = False, None
+            if prev is not None:
+                pt, pc, pa, pid, pv = prev
+                g = t - pt
+                size = np.sqrt(max(pa, 1))
+                if pv is None:
+                    link = g <= link_gap and np.linalg.norm(cen[j] - pc) <= first_jump * g * size
+                else:
+                    link = g <= link_gap and np.linalg.norm(cen[j] - pc - pv * g) <= link_jump * g * size
+                vel = (cen[j] - pc) / g
+            if link:
+                ids[j] = prev[3]
+            else:
+                k += 1
+                ids[j] = cls * 1000 + k if k < 1000 else cls * 100000 + k
+                vel = None
+            last[oid] = (t, cen[j], area[j], ids[j], vel)
+        frames[t] = Detections(d.height, d.width, d.classes, d.scores, ids, rles=list(d.rles))
+    return Sequence(seq.name, seq.height, seq.width, frames, seq.num_frames)
+
+
+def _shift(bm: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    out = np.zeros_like(bm)
+    h, w = bm.shape
+    ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
+    xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
+    out[yd, xd] = bm[ys, xs]
+    return out
+
+
+def damage(gt: Sequence, cls: int, rng: np.random.Generator, a) -> Sequence:
+    """Detections with true ids kept in .ids (FPs: -1 - k); the caller strips them."""
+    # occlusion gaps: per tracklet, with prob gap_prob, drop a run of gap_min..gap_max frames
+    occ: dict[int, list[int]] = {}
+    for t in sorted(gt.frames):
+        for oid in gt.frames[t].ids:
+            occ.setdefault(int(oid), []).append(t)
+    drop = set()
+    for oid in sorted(occ):
+        fr = occ[oid]
+        if len(fr) >= a.gap_max + 4 and rng.random() < a.gap_prob:
+            L = int(rng.integers(a.gap_min, a.gap_max + 1))
+            s = int(rng.integers(2, len(fr) - L - 1))
+            drop.update((oid, t) for t in fr[s:s + L])
+    pool = [(t, k) for t in sorted(gt.frames) for k in range(len(gt.frames[t]))]
+    frames: dict[int, Detections] = {}
+    fp_live: list[list] = []  # [bitmap, frames_left, score]
+    nfp = 0
+    h, w = gt.height, gt.width
+    for t in range(gt.num_frames):
+        d = gt.frames.get(t)
+        bms, ids, scores = [], [], []
+        if d is not None and len(d):
+            full = mk.decode(d.rles, (h, w))
+            for k in range(len(d)):
+                oid = int(d.ids[k])
+                if (oid, t) in drop or rng.random() < a.miss:
+                    continue
+                dx, dy = np.clip(np.round(rng.normal(0, a.jitter, 2)), -3, 3).astype(int)
+                bms.append(_shift(full[k], int(dx), int(dy)))
+                ids.append(oid)
+                scores.append(rng.uniform(0.5, 1.0))
+        n_true = 0 if d is None else len(d)
+        for _ in range(int(rng.poisson(a.fp_rate * max(n_true, 1)))):
+            tt, kk = pool[int(rng.integers(len(pool)))]
+            src = mk.decode([gt.frames[tt].rles[kk]], (h, w))[0]
+            dx, dy = int(rng.integers(-150, 151)), int(rng.integers(-40, 41))
+            fp_live.append([_shift(src, dx, dy), int(rng.integers(1, 4)), rng.uniform(0.2, 0.8), nfp])
+            nfp += 1
+        for f in fp_live:
+            jx, jy = np.clip(np.round(rng.normal(0, a.jitter, 2)), -3, 3).astype(int)
+            bms.append(_shift(f[0], int(jx), int(jy)))
+            ids.append(-1 - f[3])
+            scores.append(f[2])
+            f[1] -= 1
+        fp_live = [f for f in fp_live if f[1] > 0]
+        keep = [i for i, b in enumerate(bms) if b.any()]
+        if keep:
+            bm = np.stack([bms[i] for i in keep])
+            frames[t] = Detections(h, w, np.full(len(keep), cls), np.array(scores)[keep],
+                                   np.array(ids)[keep], rles=mk.encode(bm))
+    return Sequence(gt.name, h, w, frames, gt.num_frames)
+
+
+# ---- tracking ------------------------------------------------------------------------
+
+
+def run_tracker(cfg: TrackerConfig, dets: Sequence):
+    """-> (frames with ids, update seconds per frame (array), detections per frame)."""
+    tr = Tracker(cfg)
+    out, times, counts = {}, [], []
+    for t in range(dets.num_frames):
+        d = dets.frames.get(t)
+        if d is None:
+            d = Detections.empty(dets.height, dets.width)
+        inp = Detections(d.height, d.width, d.classes, d.scores, np.full(len(d), -1), rles=d.rles)
+        inp.get_bitmaps()  # decode outside the timed region
+        t0 = time.perf_counter()
+        res = tr.update(inp, frame=t)
+        times.append(time.perf_counter() - t0)
+        counts.append(len(d))
+        if len(res):
+            out[t] = res
+    return out, np.array(times), np.array(counts)
+
+
+def oracle(dets: Sequence, cls: int):
+    out = {}
+    for t, d in dets.frames.items():
+        ids = d.ids.copy()
+        fp = ids < 0
+        ids[fp] = 10 ** 7 + (-ids[fp])  # each FP its own id
+        out[t] = Detections(d.height, d.width, d.classes, d.scores, ids, rles=d.rles).disjoint()
+    return out
+
+
+# ---- scoring -------------------------------------------------------------------------
+
+
+def score(gt: dict[str, Sequence], res: dict[str, dict], cls_name: str) -> dict:
+    seqs = {s: Sequence(s, gt[s].height, gt[s].width, res[s], gt[s].num_frames) for s in gt}
+    try:
+        from motskit.eval import evaluate  # noqa: F401
+    except ImportError:
+        evaluate = None
+    if evaluate is not None:
+        rep = evaluate(gt, seqs, classes=(cls_name,))
+        c = rep.combined[cls_name]
+        return {m: float(c[m]) for m in METRICS}
+    return _trackeval(gt, seqs, cls_name)
+
+
+def _trackeval(gt, seqs, cls_name) -> dict:
+    import trackeval
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for s in gt:
+            kitti_mots.write_txt(tmp / "gt" / "label_02" / f"{s}.txt", gt[s].frames)
+            kitti_mots.write_txt(tmp / "trk" / "x" / "data" / f"{s}.txt", seqs[s].frames)
+        ds = trackeval.datasets.KittiMOTS({
+            "GT_FOLDER": str(tmp / "gt"), "TRACKERS_FOLDER": str(tmp / "trk"), "OUTPUT_FOLDER": str(tmp / "o"),
+            "TRACKERS_TO_EVAL": ["x"], "CLASSES_TO_EVAL": [cls_name], "PRINT_CONFIG": False,
+            "SEQ_INFO": {s: gt[s].num_frames for s in gt}})
+        ev = trackeval.Evaluator({"USE_PARALLEL": False, "PRINT_CONFIG": False, "PRINT_RESULTS": False,
+                                  "TIME_PROGRESS": False, "PLOT_CURVES": False, "OUTPUT_SUMMARY": False,
+                                  "OUTPUT_DETAILED": False, "LOG_ON_ERROR": None, "DISPLAY_LESS_PROGRESS": True,
+                                  "PRINT_ONLY_COMBINED": True, "OUTPUT_EMPTY_CLASSES": False})
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()):
+            r, _ = ev.evaluate([ds], [trackeval.metrics.HOTA(), trackeval.metrics.CLEAR({"THRESHOLD": 0.5}),
+                                      trackeval.metrics.Identity({"THRESHOLD": 0.5})])
+        c = r["KittiMOTS"]["x"]["COMBINED_SEQ"][cls_name]
+        return {"HOTA": float(np.mean(c["HOTA"]["HOTA"])), "AssA": float(np.mean(c["HOTA"]["AssA"])),
+                "DetA": float(np.mean(c["HOTA"]["DetA"])), "sMOTSA": float(c["CLEAR"]["sMOTA"]),
+                "IDS": float(c["CLEAR"]["IDSW"]), "IDF1": float(c["Identity"]["IDF1"])}
+
+
+# ---- main ----------------------------------------------------------------------------
+
+
+def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: int | None):
+    cls = CLASSES[cls_name]
+    out = {}
+    for f in sorted((root / cls_name).glob("*.txt")):
+        if names is not None and f.stem not in names:
+            continue
+        s = kitti_mots.read_txt(f, name=f.stem)
+        if not s.frames:
+            continue
+        if max_frames is not None and s.num_frames > max_frames:
+            s = Sequence(s.name, s.height, s.width, {t: d for t, d in s.frames.items() if t < max_frames},
+                         max_frames)
+            if not s.frames:
+                continue
+        out[f.stem] = pseudo_gt(s, cls)
+    return out
+
+
+def methods(extra: dict | None = None) -> dict:
+    m = {"iou-baseline": baseline_config()}
+    for n in ("pointtrack", "paper", "default"):
+        m[n] = load_tracker_config(n)
+    m.update(extra or {})
+    return m
+
+
+def run_class(cls_name, gt, dets, cfgs, with_oracle=True):
+    cls = CLASSES[cls_name]
+    rows = {}
+    for name, cfg in cfgs.items():
+        res, times, counts = {}, [], []
+        for s in gt:
+            r, tm, cn = run_tracker(cfg, dets[s])
+            res[s] = r
+            times.append(tm)
+            counts.append(cn)
+        times, counts = np.concatenate(times), np.concatenate(counts)
+        row = score(gt, res, cls_name)
+        row["ms/frame"] = 1e3 * float(times.mean())
+        dense = (counts >= 25) & (counts <= 35)
+        row["ms@30"] = 1e3 * float(times[dense].mean()) if dense.any() else float("nan")
+        rows[name] = row
+    if with_oracle:
+        res = {s: oracle(dets[s], cls) for s in gt}
+        row = score(gt, res, cls_name)
+        row["ms/frame"] = row["ms@30"] = float("nan")
+        rows["oracle"] = row
+    return rows
+
+
+def table(rows: dict, title: str) -> str:
+    cols = list(METRICS) + ["ms/frame", "ms@30"]
+    lines = [title, f"{'method':<14}" + "".join(f"{c:>10}" for c in cols)]
+    for name, r in rows.items():
+        cells = []
+        for c in cols:
+            v = r[c]
+            if c == "IDS":
+                cells.append(f"{int(v):>10d}")
+            elif c.startswith("ms"):
+                cells.append(f"{v:>10.3f}" if np.isfinite(v) else f"{'-':>10}")
+            else:
+                cells.append(f"{100 * v:>10.2f}")
+        lines.append(f"{name:<14}" + "".join(cells))
+    return "\n".join(lines)
+
+
+def decode_ms(dets: dict[str, Sequence]) -> tuple[float, float]:
+    """Mean ms/frame to decode the frames' RLEs to bitmaps, and to read them from txt."""
+    n, dt = 0, 0.0
+    for s in dets.values():
+        for t in range(s.num_frames):
+            d = s.frames.get(t)
+            n += 1
+            if d is not None and len(d):
+                t0 = time.perf_counter()
+                mk.decode(d.rles, (d.height, d.width))
+                dt += time.perf_counter() - t0
+    return 1e3 * dt / max(n, 1)
+
+
+def parser():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--root", default=str(DEFAULT_ROOT))
+    p.add_argument("--quick", action="store_true", help="first 150 frames of each sequence")
+    p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--split", choices=("report", "tune", "all"), default="report")
+    p.add_argument("--classes", nargs="+", default=["car", "pedestrian"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--miss", type=float, default=0.05, help="probability a mask is missed")
+    p.add_argument("--gap-prob", type=float, default=0.3, help="probability a tracklet gets an occlusion gap")
+    p.add_argument("--gap-min", type=int, default=3)
+    p.add_argument("--gap-max", type=int, default=10)
+    p.add_argument("--jitter", type=float, default=1.0, help="sigma of the mask shift in px (clipped to 3)")
+    p.add_argument("--fp-rate", type=float, default=0.05, help="false positives per true mask per frame")
+    p.add_argument("--json", default=None, help="write results here (default: benchmarks/results/association.json)")
+    return p
+
+
+def prepare(a, cls_name):
+    root = Path(a.root)
+    if not root.is_dir():
+        raise SystemExit(f"{root}: real data not found")
+    names = None
+    allnames = sorted(p.stem for p in (root / cls_name).glob("*.txt"))
+    if a.split == "tune":
+        names = TUNE[cls_name]
+    elif a.split == "report":
+        names = [n for n in allnames if n not in TUNE[cls_name]]
+    max_frames = a.max_frames or (150 if a.quick else None)
+    gt = load_class(root, cls_name, names, max_frames)
+    rng = np.random.default_rng(a.seed + CLASSES[cls_name])
+    dets = {s: damage(gt[s], CLASSES[cls_name], rng, a) for s in gt}
+    return gt, dets
+
+
+def main(argv=None) -> int:
+    a = parser().parse_args(argv)
+    import torch  # noqa: F401  (keep BLAS threads low on the shared machine)
+
+    torch.set_num_threads(1)
+    out = {"args": vars(a), "tune_sequences": TUNE, "classes": {}}
+    for cls_name in a.classes:
+        t0 = time.perf_counter()
+        gt, dets = prepare(a, cls_name)
+        nmask = sum(len(d) for s in gt.values() for d in s.frames.values())
+        ndet = sum(len(d) for s in dets.values() for d in s.frames.values())
+        nfr = sum(s.num_frames for s in gt.values())
+        rows = run_class(cls_name, gt, dets, methods())
+        dec = decode_ms(dets)
+        o = rows["oracle"]
+        dflt, base = rows["default"], rows["iou-baseline"]
+        title = (f"{cls_name}: sequences {','.join(gt)} ({nfr} frames, {nmask} GT masks, {ndet} detections); "
+                 f"RLE decode {dec:.3f} ms/frame (excluded)")
+        print(table(rows, title))
+        hr = dflt["HOTA"] / o["HOTA"] if o["HOTA"] else float("nan")
+        ir = dflt["IDS"] / base["IDS"] if base["IDS"] else float("nan")
+        print(f"default/oracle HOTA {100 * hr:.1f}%   default/baseline IDS {ir:.3f}   "
+              f"({time.perf_counter() - t0:.0f} s)\n")
+        out["classes"][cls_name] = {"sequences": list(gt), "frames": nfr, "gt_masks": nmask, "detections": ndet,
+                                    "decode_ms_per_frame": dec, "rows": rows,
+                                    "default_over_oracle_hota": hr, "default_over_baseline_ids": ir}
+        sys.stdout.flush()
+    path = Path(a.json) if a.json else REPO / "benchmarks" / "results" / "association.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2, default=float))
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,323 @@
+"""Rules of the tracker, each pinned on tiny hand-built frames with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motskit.data.containers import Detections
+from motskit.tracking import ClassParams, Tracker, TrackerConfig, load_tracker_config
+from motskit.tracking import association as A
+from motskit.tracking.tracker import make_id
+
+H, W = 60, 120
+
+
+def box_mask(x, y, w=10, h=10):
+    m = np.zeros((H, W), dtype=bool)
+    m[y:y + h, x:x + w] = True
+    return m
+
+
+def frame(objs, emb=None):
+    """objs: list of (x, y, cls[, score[, w, h]])."""
+    if not objs:
+        return Detections.empty(H, W)
+    bms, cls, sc = [], [], []
+    for o in objs:
+        x, y, c = o[:3]
+        s = o[3] if len(o) > 3 else 1.0
+        w, h = (o[4], o[5]) if len(o) > 5 else (10, 10)
+        bms.append(box_mask(x, y, w, h))
+        cls.append(c)
+        sc.append(s)
+    e = None if emb is None else np.asarray(emb, dtype=np.float32)
+    return Detections.from_bitmaps(np.stack(bms), cls, scores=sc, embeddings=e)
+
+
+def cfg(**kw) -> TrackerConfig:
+    """Geometry-only config: every pair in the gate is a candidate (threshold below 0)."""
+    base = dict(emb_scale=1.0, emb_offset=0.0, iou_weight=1.0, threshold=-1.0)
+    base.update(kw)
+    return TrackerConfig(car=ClassParams(**base), pedestrian=ClassParams(**base))
+
+
+def ids_of(out):
+    return out.ids.tolist()
+
+
+# ---- gating ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("shift,same", [(9, True), (10, True), (11, False), (30, False)])
+def test_centre_of_mass_gate_is_size_normalised(shift, same):
+    # 10x10 square: size sqrt(100) = 10; gate_base 1 -> limit 10 px for a 1-frame gap
+    tr = Tracker(cfg(gate=True, gate_base=1.0, gate_growth=0.0))
+    a = tr.update(frame([(20, 20, 1)]))
+    b = tr.update(frame([(20 + shift, 20, 1)]))
+    assert ids_of(a) == [1001]
+    assert ids_of(b) == ([1001] if same else [1002])
+
+
+def test_without_gate_a_far_detection_takes_the_track():
+    tr = Tracker(cfg(gate=False))
+    tr.update(frame([(5, 20, 1)]))
+    assert ids_of(tr.update(frame([(100, 40, 1)]))) == [1001]
+
+
+@pytest.mark.parametrize("gap,d,same", [(1, 18, False), (3, 18, True), (5, 29, True), (5, 31, False)])
+def test_gate_grows_with_frames_since_last_seen(gap, d, same):
+    # limit = size * (gate_base + gate_growth * (gap - 1)) = 10 * (1 + 0.5 * (gap - 1)):
+    # 10 px at gap 1, 20 px at gap 3, 30 px at gap 5
+    tr = Tracker(cfg(gate=True, gate_base=1.0, gate_growth=0.5))
+    tr.update(frame([(10, 20, 1)]), frame=0)
+    out = tr.update(frame([(10 + d, 20, 1)]), frame=gap)
+    assert ids_of(out) == ([1001] if same else [1002])
+
+
+def test_area_ratio_gate():
+    tr = Tracker(cfg(gate=True, gate_base=3.0, gate_growth=0.0, gate_max_area_ratio=2.0))
+    tr.update(frame([(10, 10, 1, 1.0, 10, 10)]))
+    # 10x10 -> 10x25: ratio 2.5 > 2, rejected although the centres are close
+    assert ids_of(tr.update(frame([(10, 10, 1, 1.0, 10, 25)]))) == [1002]
+
+
+def test_motion_prediction_refinds_object_after_occlusion():
+    # moves 8 px/frame; gate 0.5 * size = 5 px around the prediction (10 px while a track has
+    # been seen once and has no velocity yet)
+    def run(motion):
+        tr = Tracker(cfg(gate=True, gate_base=0.5, gate_new=1.0, gate_growth=0.0, motion=motion,
+                         iou_motion=motion))
+        outs = [tr.update(frame([(10 + 8 * t, 20, 1)]), frame=t) for t in range(3)]
+        # occluded in frames 3, 4, 5; back at frame 6 where constant velocity puts it
+        outs.append(tr.update(frame([(10 + 8 * 6, 20, 1)]), frame=6))
+        return [o.ids.tolist() for o in outs]
+
+    # without motion the track is lost at frame 2 (8 px > 5 px) and never found again
+    assert run(False) == [[1001], [1001], [1002], [1003]]
+    assert run(True) == [[1001], [1001], [1001], [1001]]
+
+
+def test_velocity_estimate_and_prediction():
+    p = ClassParams(motion=True, iou_motion=True, velocity_momentum=0.5)
+    tr = Tracker(TrackerConfig(car=p, pedestrian=p))
+    tr.update(frame([(10, 20, 1)]), frame=0)
+    tr.update(frame([(14, 20, 1)]), frame=1)  # v = (4, 0) (first estimate taken as is)
+    tr.update(frame([(22, 20, 1)]), frame=2)  # v_new = (8, 0); EMA 0.5 -> (6, 0)
+    (track,) = tr.tracks
+    np.testing.assert_allclose(track.velocity, [6.0, 0.0])
+    c, size, shift = track.predict(4, p)  # 2 frames ahead
+    np.testing.assert_allclose(c, [22 + 4.5 + 12, 24.5])
+    assert size == pytest.approx(10.0)
+    assert shift.tolist() == [12, 0]
+
+
+# ---- mask IoU -------------------------------------------------------------------------
+
+
+def _shift(m, dx, dy):
+    out = np.zeros_like(m)
+    out[max(dy, 0):H + min(dy, 0), max(dx, 0):W + min(dx, 0)] = m[max(-dy, 0):H - max(dy, 0),
+                                                                  max(-dx, 0):W - max(dx, 0)]
+    return out
+
+
+def test_pairwise_iou_matches_pycocotools_with_shift():
+    from motskit.data import masks as mk
+
+    rng = np.random.default_rng(0)
+    a = rng.random((5, H, W)) > 0.7
+    b = np.zeros((4, H, W), dtype=bool)
+    b[:, 10:50, 10:100] = rng.random((4, 40, 90)) > 0.6  # margin: shifts stay inside the image
+    da = Detections.from_bitmaps(a, np.ones(5))
+    ca, ba, aa, _ = A.frame_crops(a, mk.mask_boxes(a))
+    cb, bb, ab, _ = A.frame_crops(b, mk.mask_boxes(b))
+    shift = np.array([[0, 0], [3, -2], [-4, 5], [7, 0]])
+    got = A.pairwise_iou(ca, ba, aa, cb, bb, ab, shift)
+    moved = np.stack([_shift(b[j], *shift[j]) for j in range(4)])
+    want = mk.rle_iou(da.get_rles(), mk.encode(moved))
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    assert (got > 0).all()
+    # candidates restrict the computation; the rest is 0
+    cand = np.zeros((5, 4), bool)
+    cand[1, 2] = True
+    got2 = A.pairwise_iou(ca, ba, aa, cb, bb, ab, shift, candidates=cand)
+    assert got2[1, 2] == pytest.approx(want[1, 2]) and np.count_nonzero(got2) == 1
+
+
+def test_frame_crops_centres_are_centres_of_mass():
+    m = np.zeros((1, H, W), dtype=bool)
+    m[0, 10:14, 20:30] = True
+    m[0, 30, 50] = True  # one far pixel pulls the centre
+    from motskit.data import masks as mk
+
+    _, boxes, areas, cen = A.frame_crops(m, mk.mask_boxes(m))
+    ys, xs = np.nonzero(m[0])
+    assert areas.tolist() == [41]
+    np.testing.assert_allclose(cen[0], [xs.mean(), ys.mean()])
+    assert boxes[0].tolist() == [20, 10, 51, 31]
+
+
+# ---- similarity and presets -------------------------------------------------------------
+
+
+def test_pointtrack_preset_similarity_hand_computed():
+    p = load_tracker_config("pointtrack").car
+    iou = np.array([[1 / 3]])
+    dist = np.array([[2.0]])
+    want = 1.0091 * (8.8102 - 2.0) + 0.74 / 3  # = 7.118734...
+    assert A.similarity(p, iou, dist, None)[0, 0] == pytest.approx(want, abs=1e-12)
+    ped = load_tracker_config("pointtrack").pedestrian
+    assert A.similarity(ped, iou, dist, None)[0, 0] == pytest.approx(1.3438 * (9.4471 - 2.0) + 0.54 / 3)
+
+
+@pytest.mark.parametrize("delta,matched", [(-0.01, True), (0.01, False)])
+def test_pointtrack_preset_threshold_boundary(delta, matched):
+    # det shifted 5 px from the track's 10x10 mask: IoU = 50/150 = 1/3. The pair is accepted
+    # iff 1.0091 * (8.8102 - D) + 0.74/3 > 0.8166, i.e. D < D* = 8.8102 - (0.8166 - 0.74/3)/1.0091
+    d_star = 8.8102 - (0.8166 - 0.74 / 3) / 1.0091
+    e0 = np.zeros((1, 4))
+    e1 = np.array([[d_star + delta, 0, 0, 0]])
+    tr = Tracker(load_tracker_config("pointtrack"))
+    tr.update(frame([(20, 20, 1)], emb=e0))
+    out = tr.update(frame([(25, 20, 1)], emb=e1))
+    assert ids_of(out) == ([1001] if matched else [1002])
+
+
+def test_paper_preset_is_pointtrack_rule_divided_by_s():
+    pt, pa = load_tracker_config("pointtrack"), load_tracker_config("paper")
+    for a, b in ((pt.car, pa.car), (pt.pedestrian, pa.pedestrian)):
+        assert b.iou_weight == pytest.approx(a.iou_weight / a.emb_scale)
+        assert b.threshold == pytest.approx(a.threshold / a.emb_scale - a.emb_offset)
+        assert b.gate and not a.gate
+    assert pa.car.iou_weight == pytest.approx(0.733, abs=1e-3)
+    assert pa.car.threshold == pytest.approx(-8.001, abs=1e-3)
+    assert pa.pedestrian.iou_weight == pytest.approx(0.402, abs=1e-3)
+    assert pa.pedestrian.threshold == pytest.approx(-9.090, abs=1e-3)
+
+
+def test_hungarian_beats_greedy():
+    # greedy on the best pair (0.9) would leave a 0.1 pair; the optimum is 0.8 + 0.8
+    sim = np.array([[0.9, 0.8], [0.8, 0.1]])
+    assert sorted(A.solve(sim, np.ones((2, 2), bool))) == [(0, 1), (1, 0)]
+    # invalid pairs are never returned, even when the assignment is forced through them
+    assert A.solve(sim, np.array([[True, False], [False, False]])) == [(0, 0)]
+
+
+# ---- classes, lifecycle, ids -----------------------------------------------------------
+
+
+def test_classes_never_share_tracks_and_ids_are_kitti_style():
+    tr = Tracker(cfg(gate=True, gate_base=1.0, gate_growth=0.0))
+    a = tr.update(frame([(20, 20, 1), (60, 20, 2)]))
+    assert ids_of(a) == [1001, 2001]
+    # swap classes at the same places: a pedestrian never takes the car's track (and the
+    # 40 px move is outside each class's own gate), so both get new ids of their class
+    b = tr.update(frame([(20, 20, 2), (60, 20, 1)]))
+    assert ids_of(b) == [2002, 1002]
+
+
+def test_ignore_class_is_never_tracked():
+    tr = Tracker(cfg())
+    out = tr.update(frame([(20, 20, 10), (60, 20, 1)]))
+    assert ids_of(out) == [1001] and out.classes.tolist() == [1]
+
+
+def test_birth_score_and_match_score():
+    tr = Tracker(cfg(birth_score=0.5, gate=True, gate_base=1.0))
+    assert len(tr.update(frame([(20, 20, 1, 0.4)]))) == 0  # too weak to start a track
+    assert ids_of(tr.update(frame([(20, 20, 1, 0.6)]))) == [1001]
+    assert ids_of(tr.update(frame([(21, 20, 1, 0.3)]))) == [1001]  # weak, but continues a track
+    tr = Tracker(cfg(match_score=0.5, gate=True))
+    tr.update(frame([(20, 20, 1, 0.9)]))
+    assert len(tr.update(frame([(20, 20, 1, 0.4)]))) == 0  # ignored altogether
+
+
+def test_min_hits_delays_report_and_id():
+    tr = Tracker(cfg(min_hits=2, gate=True))
+    assert len(tr.update(frame([(20, 20, 1), (80, 20, 1)]))) == 0
+    out = tr.update(frame([(21, 20, 1)]))  # the second one vanished: its tentative track dies
+    assert ids_of(out) == [1001]
+    assert len(tr.tracks) == 1
+
+
+@pytest.mark.parametrize("gap,same", [(30, True), (31, False)])
+def test_keep_alive(gap, same):
+    # PointTrack: tracks with last frame >= t - keep_alive are matchable
+    tr = Tracker(load_tracker_config("pointtrack"))
+    tr.update(frame([(20, 20, 1)]), frame=0)
+    for t in range(1, gap):
+        tr.update(frame([]), frame=t)
+    out = tr.update(frame([(20, 20, 1)]), frame=gap)
+    assert ids_of(out) == ([1001] if same else [1002])
+
+
+def test_reidentification_after_gap_by_embedding():
+    # two cars vanish for 5 frames and come back at each other's place: geometry says swap,
+    # embeddings say who is who
+    e = np.array([[0.0, 0.0], [5.0, 0.0]])
+    tr = Tracker(load_tracker_config("pointtrack"))
+    a = tr.update(frame([(10, 20, 1), (60, 20, 1)], emb=e), frame=0)
+    b = tr.update(frame([(60, 20, 1), (10, 20, 1)], emb=e + 0.1), frame=6)
+    assert ids_of(a) == [1001, 1002]
+    assert ids_of(b) == [1001, 1002]  # the car at x=60 now is the first one
+    # without embeddings the same frames keep positions (IoU wins)
+    tr = Tracker(load_tracker_config("pointtrack"))
+    tr.update(frame([(10, 20, 1), (60, 20, 1)]), frame=0)
+    assert ids_of(tr.update(frame([(60, 20, 1), (10, 20, 1)]), frame=6)) == [1002, 1001]
+
+
+def test_embedding_memory_is_an_ema():
+    p = ClassParams(emb_momentum=0.8, emb_offset=5.0)  # sim = 5 - D + IoU > 0
+    tr = Tracker(TrackerConfig(car=p, pedestrian=p))
+    tr.update(frame([(20, 20, 1)], emb=[[1.0, 0.0]]))
+    tr.update(frame([(20, 20, 1)], emb=[[0.0, 1.0]]))
+    tr.update(frame([(20, 20, 1)], emb=[[0.0, 1.0]]))
+    # 0.8 * (0.8 * e0 + 0.2 * e1) + 0.2 * e1 = (0.64, 0.36)
+    assert len(tr.tracks) == 1
+    np.testing.assert_allclose(tr.tracks[0].embedding, [0.64, 0.36])
+    p0 = ClassParams(emb_momentum=0.0, emb_offset=5.0)
+    tr = Tracker(TrackerConfig(car=p0, pedestrian=p0))
+    tr.update(frame([(20, 20, 1)], emb=[[1.0, 0.0]]))
+    tr.update(frame([(20, 20, 1)], emb=[[0.0, 1.0]]))
+    np.testing.assert_allclose(tr.tracks[0].embedding, [0.0, 1.0])
+
+
+def test_output_masks_are_disjoint_higher_score_wins():
+    tr = Tracker(cfg())
+    out = tr.update(frame([(20, 20, 1, 0.9), (25, 20, 1, 0.5)]))
+    bm = out.get_bitmaps()
+    assert ids_of(out) == [1001, 1002]
+    assert not (bm[0] & bm[1]).any()
+    assert bm[0].sum() == 100 and bm[1].sum() == 50
+
+
+def test_make_id_unique_across_classes():
+    assert make_id(1, 1) == 1001 and make_id(2, 999) == 2999
+    ids = {make_id(c, n) for c in (1, 2) for n in range(1, 3000)}
+    assert len(ids) == 2 * 2999
+
+
+def test_deterministic_and_reset():
+    rng = np.random.default_rng(3)
+    frames = []
+    for t in range(25):
+        objs = [(int(rng.integers(0, W - 12)), int(rng.integers(0, H - 12)), int(rng.choice([1, 2])),
+                 float(rng.random())) for _ in range(int(rng.integers(0, 6)))]
+        frames.append(frame(objs))
+    conf = load_tracker_config("default")
+    tr = Tracker(conf)
+    first = [tr.update(f).ids.tolist() for f in frames]
+    tr.reset()
+    again = [tr.update(f).ids.tolist() for f in frames]
+    tr2 = Tracker(conf)
+    fresh = [tr2.update(f).ids.tolist() for f in frames]
+    assert first == again == fresh
+    assert any(len(x) for x in first)
+
+
+def test_frames_must_increase():
+    tr = Tracker(cfg())
+    tr.update(frame([]), frame=3)
+    with pytest.raises(ValueError, match="frames must increase"):
+        tr.update(frame([]), frame=3)
