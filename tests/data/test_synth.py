@@ -233,8 +233,8 @@ def test_crossing_scenario_lookalikes(tmp_path):
                     areas[i].append(bm[k].sum())
         if min(len(cols[a]), len(cols[b])) < 3:
             continue
-        # similar size, clearly different appearance
-        ra = np.median(areas[a]) / np.median(areas[b])
+        # similar size (when unoccluded: the 90th percentile), clearly different appearance
+        ra = np.percentile(areas[a], 90) / np.percentile(areas[b], 90)
         assert 0.6 < ra < 1.6, ra
         assert np.linalg.norm(np.mean(cols[a], 0) - np.mean(cols[b], 0)) > 25
         checked += 1
@@ -299,3 +299,13 @@ def test_cli(tmp_path, capsys):
     assert not (tmp_path / "E").exists()
     assert not list(tmp_path.glob(".*partial*"))
 
+
+
+def test_real_frames_as_backgrounds(real_data, tmp_path):
+    """The shipped KITTI frames work as --backgrounds and the output still validates."""
+    out = tmp_path / "r"
+    generate(out, SynthConfig(width=320, height=96, frames=4, sequences=1, seed=0,
+                              backgrounds=str(real_data / "kitti_frames" / "0001")), progress=False)
+    lay = KittiMOTSLayout(out)
+    assert lay.image_size("0000") == (96, 320)
+    read_txt(out / "instances_txt" / "0000.txt", num_frames=4, validate=True)

@@ -19,7 +19,8 @@ class SynthConfig:
     Content
         sequences, frames: how many sequences and frames per sequence.
         density: scales every traffic stream's arrival rate and the parked/standing counts
-        (1.0 gives roughly 6-12 annotated objects per frame at 1242x375).
+        (1.0 gives roughly 8-12 annotated objects and one ignore region per frame at
+        1242x375, cars somewhat more than pedestrians; KITTI MOTS has ~5).
         car_fraction: mean share of the moving traffic that is cars (rest pedestrians);
         each sequence draws its own mix around it.
         speed_scale: multiplies all speeds.

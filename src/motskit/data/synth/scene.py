@@ -257,7 +257,7 @@ class Planner:
         # oncoming cars (lanes -7, -3.5): from 95 m to the camera, one speed per lane
         for lane in (-7.0, -3.5):
             v = self._speed(CAR, (8, 15))
-            for t0 in self._arrivals(0.035 * self.car_w, -95.0 / v * fps, min_gap=15):
+            for t0 in self._arrivals(0.045 * self.car_w, -95.0 / v * fps, min_gap=15):
                 X, Z = self._lin(t0, lane + rng.normal(0, 0.2), 95.0, 0.0, -v, 0.05,
                                  lambda X, Z: Z > Z_MIN)
                 self._new_actor(CAR, X, Z, "oncoming", walking=False)
@@ -268,7 +268,7 @@ class Planner:
                              lambda X, Z: (Z > 6) & (Z < 100))
             self._new_actor(CAR, X, Z, "ahead", walking=False)
         # parked cars (right parking strip) and standing pedestrians
-        n_park = rng.poisson(4.0 * self.cfg.density * self.car_w)
+        n_park = rng.poisson(6.0 * self.cfg.density * self.car_w)
         for z in np.sort(rng.uniform(6, 80, n_park)):
             X = np.full(T, 4.35 + rng.normal(0, 0.1))
             self._new_actor(CAR, X, np.full(T, z), "parked", walking=False,
@@ -291,7 +291,7 @@ class Planner:
                     X, Z = self._lin(t0, xs, z, sgn * v, 0.0, 0.1, lambda X, Z: np.abs(X) < cam.half_width_m(Z) + 8)
                     self._new_actor(CAR, X, Z, "cross_traffic", walking=False)
         # pedestrians crossing the view laterally
-        for t0 in self._arrivals(0.007 * self.ped_w, -250):
+        for t0 in self._arrivals(0.005 * self.ped_w, -250):
             z = rng.uniform(6, 30)
             sgn = rng.choice([-1, 1])
             v = self._speed(PEDESTRIAN)
@@ -299,9 +299,10 @@ class Planner:
             X, Z = self._lin(t0, xs, z, sgn * v, rng.normal(0, 0.1), 0.15,
                              lambda X, Z: (np.abs(X) < cam.half_width_m(np.maximum(Z, 1)) + 2) & (Z > Z_MIN))
             self._new_actor(PEDESTRIAN, X, Z, "ped_crossing")
+            self._companions(X, Z, lateral=True)
         # pedestrians walking along the sidewalks
         for side in (-1, 1):
-            for t0 in self._arrivals(0.0045 * self.ped_w, -300):
+            for t0 in self._arrivals(0.0035 * self.ped_w, -300):
                 xw = rng.uniform(road.right_edge + 0.4, road.right_edge + road.sidewalk - 0.4) if side > 0 \
                     else rng.uniform(road.left_edge - road.sidewalk + 0.4, road.left_edge - 0.4)
                 away = rng.random() < 0.5
@@ -310,6 +311,7 @@ class Planner:
                 X, Z = self._lin(t0, xw, z0, 0.0, v if away else -v, 0.15,
                                  lambda X, Z: (Z > Z_MIN) & (Z < 62))
                 self._new_actor(PEDESTRIAN, X, Z, "ped_sidewalk")
+                self._companions(X, Z, lateral=False)
         if self.scenario == "crossing":
             for i in range(self.cfg.crossing_pairs):
                 self._plan_crossing(lookalike=True, slot=(i, self.cfg.crossing_pairs))
@@ -322,6 +324,19 @@ class Planner:
         if len(self.actors) > 60000:
             raise ValueError(f"too many objects planned ({len(self.actors)}); lower density or frames")
         return self
+
+    def _companions(self, X, Z, lateral: bool):
+        """Pedestrians walking in a group: 0-2 companions sharing the leader's path at a
+        small offset (they overlap and occlude each other, as groups in KITTI do)."""
+        rng = self.rng
+        n = int(rng.choice([0, 1, 2], p=[0.7, 0.22, 0.08]))
+        for _ in range(n):
+            if lateral:
+                dx, dz = rng.uniform(-0.6, 0.6), rng.choice([-1, 1]) * rng.uniform(0.4, 1.0)
+            else:
+                dx, dz = rng.choice([-1, 1]) * rng.uniform(0.45, 0.8), rng.uniform(-0.8, 0.8)
+            Zc = Z + dz
+            self._new_actor(PEDESTRIAN, X + dx, np.where(Zc > Z_MIN, Zc, np.nan), "ped_group")
 
     # -- scripted events
     def _plan_occluders(self):
