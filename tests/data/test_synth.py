@@ -215,7 +215,7 @@ def test_crossing_scenario_lookalikes(tmp_path):
     seq = lay.load_gt("0000")
     events = json.loads((tmp_path / "x" / "events.json").read_text())["0000"]
     pairs = [e for e in events if e["type"] == "crossing" and e["lookalike"]]
-    assert len(pairs) == 3 and {e["kind"] for e in pairs} <= {"pass", "swap"}
+    assert len(pairs) == 3 and {e["kind"] for e in pairs} <= {"pass", "bounce"}
     checked = 0
     for e in pairs:
         a, b = e["ids"]

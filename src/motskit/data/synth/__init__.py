@@ -21,12 +21,12 @@ ids are class*1000+n, n counted per class in order of first appearance, never re
 Scenario "crossing" (SynthConfig.scenario; "mixed" = train default, val crossing) adds
 look-alike pairs for appearance embeddings: same class, same shape, same depth within
 ~1 m and same speed within 5%, clearly different colour/pattern, crossing ("pass") or
-meeting and turning back ("swap"); geometry alone cannot tell the two outcomes apart.
+meeting and turning back ("bounce"); geometry alone cannot tell the two outcomes apart.
 
 events.json lists per sequence the scripted events with their GT ids (null when never
 annotated):
     {"type": "occlusion", "id": 2004, "occluder": "truck", "frame": 17.1, "hidden_frames": [11, 23]}
-    {"type": "crossing", "kind": "pass"|"swap", "lookalike": true, "ids": [2001, 2002], "frame": 20.6}
+    {"type": "crossing", "kind": "pass"|"bounce", "lookalike": true, "ids": [2001, 2002], "frame": 20.6}
 `frame` is the (fractional) frame of full overlap / of the occluder centre.
 """
 

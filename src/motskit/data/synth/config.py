@@ -34,7 +34,8 @@ class SynthConfig:
         "crossing": held-out sequences for appearance embeddings: besides the usual traffic,
         `crossing_pairs` pairs of SAME-class objects with (almost) the same size, depth
         and speed but clearly different colour and texture walk/drive towards each other,
-        overlap and either pass ("pass") or turn back ("swap", they swap sides twice).
+        overlap and either pass each other ("pass", they swap sides) or meet and turn back
+        ("bounce").
         Geometry and motion alone cannot tell them apart; appearance can. The events (GT
         ids, frame of contact, kind) are listed in events.json.
         "mixed": train sequences are "default", val sequences are "crossing".

@@ -7,7 +7,7 @@ pixels per metre tall: perspective comes from the geometry. Traffic streams (onc
 cars, cars ahead, parked cars, cross traffic, pedestrians crossing, walking along and
 standing on the sidewalks) are planned for the whole sequence up front, plus scripted
 events: objects that pass fully behind a static occluder and come back, objects that
-cross each other, and (scenario "crossing") look-alike pairs that pass or swap.
+cross each other, and (scenario "crossing") look-alike pairs that pass or bounce.
 
 Rendering paints far to near (background, shadows, then actors and occluders sorted by
 depth); the instance map is the z-buffer, so masks are disjoint by construction.
@@ -472,7 +472,7 @@ class Planner:
 
     def _plan_crossing(self, lookalike: bool, slot=(0, 1)):
         """Two actors crossing each other. Look-alike pairs: same class and shape, nearly the
-        same depth and speed, clearly different colours/patterns; they pass or swap."""
+        same depth and speed, clearly different colours/patterns; they pass or bounce."""
         rng, cam, T = self.rng, self.cam, self.T
         i, n = slot
         t_c = ((i + 1) / (n + 1) + rng.uniform(-0.08, 0.08)) * (T - 1) if lookalike else rng.uniform(0.3, 0.7) * (T - 1)
@@ -481,7 +481,7 @@ class Planner:
         if lookalike:
             z1 = rng.uniform(8, 22) if cls == PEDESTRIAN else rng.uniform(12, 28)
             z2 = z1 + rng.uniform(0.4, 1.2)
-            kind = "swap" if rng.random() < 0.5 else "pass"
+            kind = "bounce" if rng.random() < 0.5 else "pass"
             p1 = sh.car_params(rng) if cls == CAR else sh.ped_params(rng)
             p2 = {k: (v * rng.uniform(0.98, 1.02) if isinstance(v, float) and k in ("length", "width", "height", "build")
                       else v) for k, v in p1.items()}
@@ -501,7 +501,7 @@ class Planner:
         app1 = _appearance(rng, cls, avoid_hue=float(rng.uniform(0, 360))) if lookalike else None
         for k, (c, z, v, p, d) in enumerate(((cls, z1, v1, p1, sgn), (cls2, z2, v2, p2, -sgn))):
             Xm = cam.x_to_world(x_m, z)
-            if kind == "swap":
+            if kind == "bounce":
                 tau = 2.5
                 vel = d * v * np.tanh((t_c - t) / tau)  # approach, meet, turn back
                 X = Xm + np.cumsum(vel) / self.fps
@@ -514,7 +514,7 @@ class Planner:
             if lookalike:
                 app = app1 if k == 0 else _appearance(rng, c, avoid_hue=app1[3], avoid_pattern=app1[4])
             view = None
-            if kind == "swap":
+            if kind == "bounce":
                 view = np.full(T, SIDE_R if d > 0 else SIDE_L, np.int8)
                 view[t > t_c] = SIDE_L if d > 0 else SIDE_R
             a = self._new_actor(c, X, np.where(np.isfinite(X), z, np.nan), "lookalike" if lookalike else "crossing",
