@@ -292,6 +292,12 @@ def test_cli(tmp_path, capsys):
     assert rc == 0
     assert KittiMOTSLayout(out).sequences() == ["0000", "0001"]
     assert KittiMOTSLayout(out).image_size("0000") == (64, 160)
+    # a YAML config, overridden by options
+    y = tmp_path / "c.yaml"
+    y.write_text("frames: 3\nsequences: 1\nwidth: 200\nheight: 70\nscenario: crossing\n")
+    assert main(["synth", "--out", str(tmp_path / "Y"), "--config", str(y), "--size", "180x60", "--quiet"]) == 0
+    assert KittiMOTSLayout(tmp_path / "Y").image_size("0000") == (60, 180)
+    assert KittiMOTSLayout(tmp_path / "Y").num_frames("0000") == 3
     # a non-empty output folder is refused; a bad size is an error
     assert main(["synth", "--out", str(out), "--frames", "2", "--quiet"]) == 1
     assert "not empty" in capsys.readouterr().err
