@@ -120,3 +120,15 @@ def test_empty_inputs():
     assert t.shape == (0,) and ok.shape == (0,)
     t, ok = rle_totals(["", ""])
     assert list(t) == [0, 0] and ok.all()
+
+
+def test_chunked_processing_equals_single_pass(monkeypatch):
+    import motskit.data.rle_check as rc
+
+    rng = np.random.default_rng(5)
+    counts = [encode(rng.random((9, 13)) < 0.5) for _ in range(200)] + ["", "a~", "0"]
+    ref = rc._rle_totals(counts)
+    monkeypatch.setattr(rc, "CHUNK_CHARS", 50)  # forces many batches, strings never split
+    got = rc.rle_totals(counts)
+    assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
+    assert got[1][:200].all() and (got[0][:200] == 9 * 13).all()

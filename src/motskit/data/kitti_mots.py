@@ -127,13 +127,23 @@ def read_txt(
     out_ids = np.full(len(frames), -1, dtype=np.int64) if ignore_ids else ids
     cls_o, sc_o, id_o = classes[order], scores[order].astype(np.float32), out_ids[order]
     h0, w0 = size
+    check_overlap = validate and not ignore_ids
+    all_rles = [{"size": [h0, w0], "counts": c} for c in counts]
+    boxes = mk.rle_boxes(all_rles) if check_overlap else None
     for a, b in zip(starts, stops):
         t = int(fs[a])
-        grp = order[a:b]
-        rles = [{"size": [h0, w0], "counts": counts[i]} for i in grp.tolist()]
+        grp = order[a:b].tolist()
+        rles = [all_rles[i] for i in grp]
         det = Detections(h0, w0, cls_o[a:b], sc_o[a:b], id_o[a:b], rles=rles)
-        if validate and not ignore_ids and b - a > 1:
-            _validate_frame(det, [lines[i] for i in grp.tolist()], path, t, check_ids=False, check_overlap=True)
+        if check_overlap and b - a > 1:
+            pair = mk.overlapping_pair(rles, boxes[grp])
+            if pair is not None:
+                i, j = pair
+                raise MOTSFormatError(
+                    f"masks overlap (lines {lines[grp[i]]} and {lines[grp[j]]}, ids {det.ids[i]} and "
+                    f"{det.ids[j]}); masks in one frame must be disjoint",
+                    path, lines[grp[j]], t,
+                )
         seq_frames[t] = det
     return Sequence(name or path.stem, size[0], size[1], seq_frames, n_frames)
 
@@ -185,13 +195,9 @@ def _validate_frame(det: Detections, lines, path, t, check_ids=True, check_overl
             ln = [lines[i] for i in np.nonzero(det.ids == dup)[0]]
             raise MOTSFormatError(f"object id {dup} appears more than once (lines {ln})", path, ln[1], t)
     if check_overlap and len(det) > 1:
-        rles = det.get_rles()
-        union = mk.rle_area([mk.rle_merge(rles)])[0]
-        if union != det.areas.sum():
-            iou = mk.rle_iou(rles, rles)
-            np.fill_diagonal(iou, 0)
-            i, j = np.unravel_index(np.argmax(iou), iou.shape)
-            i, j = sorted((int(i), int(j)))
+        pair = mk.overlapping_pair(det.get_rles())
+        if pair is not None:
+            i, j = pair
             raise MOTSFormatError(
                 f"masks overlap (lines {lines[i]} and {lines[j]}, ids {det.ids[i]} and {det.ids[j]}); "
                 "masks in one frame must be disjoint",
@@ -226,7 +232,7 @@ def write_txt(path, frames: dict[int, Detections], with_scores: bool = False) ->
         uniq, cnt = np.unique(det.ids, return_counts=True)
         if (cnt > 1).any():
             raise ValueError(f"{path}: frame {t}: track id {int(uniq[cnt > 1][0])} given to more than one mask")
-        if len(det) > 1 and mk.rle_area([mk.rle_merge(det.get_rles())])[0] == det.areas.sum():
+        if mk.overlapping_pair(det.get_rles()) is None:
             det = det.select(det.areas > 0)  # already disjoint: no decode needed
         else:
             det = det.disjoint()

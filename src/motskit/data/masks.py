@@ -111,3 +111,28 @@ def make_disjoint(masks: np.ndarray, scores: np.ndarray) -> np.ndarray:
         out[i] = m
         taken |= m
     return out
+
+
+def overlapping_pair(rles: list[dict], boxes: np.ndarray | None = None) -> tuple[int, int] | None:
+    """(i, j), i < j, of two masks sharing a pixel (the pair with the largest IoU), or None.
+
+    Boxes (x0, y0, x1, y1; computed if None) prune the pairs first; only masks whose boxes
+    meet another box go to pycocotools' pairwise IoU.
+    """
+    n = len(rles)
+    if n < 2:
+        return None
+    b = rle_boxes(rles) if boxes is None else np.asarray(boxes)
+    ov = ((b[:, None, 0] < b[None, :, 2]) & (b[None, :, 0] < b[:, None, 2])
+          & (b[:, None, 1] < b[None, :, 3]) & (b[None, :, 1] < b[:, None, 3]))
+    np.fill_diagonal(ov, False)
+    if not ov.any():
+        return None
+    idx = np.flatnonzero(ov.any(1))
+    sub = [rles[i] for i in idx]
+    o = np.asarray(mask_utils.iou(sub, sub, [False] * len(sub)), dtype=np.float64).reshape(len(sub), len(sub))
+    np.fill_diagonal(o, 0)
+    if not (o > 0).any():
+        return None
+    i, j = np.unravel_index(np.argmax(o), o.shape)
+    return tuple(sorted((int(idx[i]), int(idx[j]))))

@@ -11,8 +11,28 @@ from __future__ import annotations
 import numpy as np
 
 
+CHUNK_CHARS = 1 << 18  # strings are processed in batches of about this many chars (cache-sized)
+
+
 def rle_totals(counts: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """Per string: (sum of runs, whether every run is >= 0 and every char is valid)."""
+    n = len(counts)
+    lens = np.fromiter(map(len, counts), dtype=np.int64, count=n)
+    if n == 0 or lens.sum() <= CHUNK_CHARS:
+        return _rle_totals(counts)
+    cum = np.cumsum(lens)
+    totals = np.zeros(n, np.int64)
+    ok = np.zeros(n, bool)
+    a = 0
+    while a < n:
+        start = int(cum[a - 1]) if a else 0
+        b = max(a + 1, int(np.searchsorted(cum, start + CHUNK_CHARS, side="right")))
+        totals[a:b], ok[a:b] = _rle_totals(counts[a:b])
+        a = b
+    return totals, ok
+
+
+def _rle_totals(counts: list) -> tuple[np.ndarray, np.ndarray]:
     n = len(counts)
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, bool)

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from pycocotools import mask as mask_utils
 from scipy.optimize import linear_sum_assignment
 
 from motskit.data import masks as mk
@@ -95,12 +96,19 @@ def _frame_inputs(gt: Detections | None, res: Detections | None):
         t_cls, t_ids, t_rles = _EMPTY_I, _EMPTY_I, []
     else:
         t_cls, t_ids, t_rles = res.classes, res.ids, res.get_rles()
-    iou = mk.rle_iou(g_rles, t_rles)
-    if ign and t_rles:
-        region = mk.rle_merge(ign) if len(ign) > 1 else ign[0]
-        ioa = mk.rle_iou(t_rles, [region], crowd=True)[:, 0]
-    else:
-        ioa = np.zeros(len(t_rles))
+    n_g, n_t = len(g_rles), len(t_rles)
+    if n_t == 0 or (n_g == 0 and not ign):
+        return g_cls, g_ids, t_cls, t_ids, np.zeros((n_g, n_t)), np.zeros(n_t)
+    # One pycocotools call: tracker masks against the GT masks (IoU, symmetric, the same
+    # doubles as TrackEval's iou(gt, tracker)) and against the ignore union (IoA, crowd).
+    gts = list(g_rles)
+    crowd = [False] * n_g
+    if ign:
+        gts.append(mk.rle_merge(ign) if len(ign) > 1 else ign[0])
+        crowd.append(True)
+    o = np.asarray(mask_utils.iou(list(t_rles), gts, crowd), dtype=np.float64).reshape(n_t, len(gts))
+    iou = np.ascontiguousarray(o[:, :n_g].T)
+    ioa = o[:, n_g] if ign else np.zeros(n_t)
     return g_cls, g_ids, t_cls, t_ids, iou, ioa
 
 
