@@ -353,9 +353,15 @@ class Planner:
                 z = rng.uniform(8, 20)
                 if large:
                     kind = str(rng.choice(["pillar", "wall", "truck_side", "truck"]))
-                    if kind in ("pillar", "wall") and self.road.left_edge < cam.x_to_world(u * cam.width, z) \
-                            < self.road.right_edge:
-                        kind = "truck" if rng.random() < 0.5 else "truck_side"
+                    if kind in ("pillar", "wall"):
+                        # on a sidewalk: pick its lateral position, then the depth that puts
+                        # it at image position u (within the middle 40% of the image)
+                        side = 1 if rng.random() < 0.6 else -1
+                        road = self.road
+                        Xs = rng.uniform(road.right_edge + 0.6, road.right_edge + road.sidewalk - 0.6) if side > 0 \
+                            else rng.uniform(road.left_edge - road.sidewalk + 0.6, road.left_edge - 0.6)
+                        z = max(rng.uniform(12, 30), abs(Xs) * cam.f / (0.2 * cam.width))
+                        u = 0.5 + Xs * cam.f / (z * cam.width)
                 else:
                     kind = str(rng.choice(["tree", "pole"]))
                 (w0, w1), (h0, h1) = sh.OCCLUDER_DIMS[kind]
@@ -428,7 +434,7 @@ class Planner:
             w_obj = params["length"] if cls == CAR else 0.5 * h_obj
             z = occ.Z + rng.uniform(2.0, 1.5 * occ.Z)
             s_obj = cam.f / z
-            if h_obj * s_obj < 2.0 * self.min_h:
+            if h_obj * s_obj < 1.4 * self.min_h:
                 continue
             # the occluder's solid rectangle in the image, and the object's extent at its depth
             u0, u1, v0, v1 = sh.OCCLUDER_SOLID[occ.kind]
