@@ -163,6 +163,8 @@ def test_cli_perfect_scores_and_json(small_case, tmp_path, writer, capsys):
     doc = json.loads(out.read_text())
     assert doc["combined"]["car"]["sMOTSA"] == 1.0 and doc["mean"]["HOTA"] == 1.0
     assert doc["combined"]["pedestrian"]["TP"] == 5 and doc["run"]["classes"] == ["car", "pedestrian"]
+    rec = json.loads((out.parent / "metrics.run.json").read_text())  # run record next to the output
+    assert rec["config"]["gt"] == str(root / "instances_txt") and "numpy" in rec["versions"]
 
 
 def test_cli_matches_evaluate(small_case, tmp_path, writer, capsys):

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
-from motskit.runinfo import versions
+from motskit.runinfo import versions, write_run_record
 
 
 def register(sub) -> None:
@@ -18,6 +19,7 @@ def register(sub) -> None:
     p.add_argument("--classes", nargs="+", default=["car", "pedestrian"], help="classes to evaluate")
     p.add_argument("--json", default=None, help="write all metrics (per class, mean, per sequence) here")
     p.add_argument("--per-sequence", action="store_true", help="also print one table per sequence")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
 
@@ -25,8 +27,9 @@ def run(args) -> int:
     from motskit.eval import evaluate, load_for_eval
 
     t0 = time.perf_counter()
-    gt, res = load_for_eval(args.gt, args.results, seqmap=args.seqmap)
-    report = evaluate(gt, res, classes=tuple(args.classes), validate=False)
+    progress = sys.stderr.isatty() and not args.quiet
+    gt, res = load_for_eval(args.gt, args.results, seqmap=args.seqmap, progress=progress)
+    report = evaluate(gt, res, classes=tuple(args.classes), validate=False, progress=progress)
     secs = time.perf_counter() - t0
     n_frames = sum(s.num_frames for s in gt.values())
     print(f"KITTI MOTS evaluation: {len(gt)} sequence(s), {n_frames} frames ({secs:.2f} s); ratios in %")
@@ -47,5 +50,6 @@ def run(args) -> int:
         tmp = out.with_name(out.name + ".tmp")
         tmp.write_text(json.dumps(doc, indent=2))
         os.replace(tmp, out)
+        write_run_record(out.parent, config=doc["run"], name=f"{out.stem}.run.json")
         print(f"wrote {out}")
     return 0

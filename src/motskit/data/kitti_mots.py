@@ -50,35 +50,42 @@ def read_txt(
     except OSError as e:
         raise MOTSFormatError(f"cannot read: {e.strerror}", path) from None
     ncol = (6, 7) if with_scores else (6,)
-    # Fast path: split every line once, convert the numeric columns with numpy; on any
-    # failure fall back to the line-by-line check, which names the offending line.
-    lines, rows = [], []
+    # Fast path: split off the RLE (and score) of every line, parse all numeric fields with
+    # one numpy call; on any failure the line-by-line check names the offending line.
+    texts, lines = [], []
     for ln, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
         if line:
             lines.append(ln)
-            rows.append(line.split(" "))
-    nf = np.fromiter(map(len, rows), dtype=np.int64, count=len(rows))
+            texts.append(line)
+    n = len(texts)
+    nf = np.fromiter((t.count(" ") for t in texts), dtype=np.int64, count=n) + 1
     parsed = None
     if np.isin(nf, ncol).all():
         try:
-            head = np.array([r[:5] for r in rows], dtype=str).reshape(len(rows), 5).astype(np.int64)
-            scores = np.ones(len(rows), dtype=np.float64)
+            scores = np.ones(n, dtype=np.float64)
             has7 = np.flatnonzero(nf == 7)
             if len(has7):
-                scores[has7] = np.array([rows[i][6] for i in has7], dtype=str).astype(np.float64)
-            ok = ((head[:, 0] >= 0).all() and (head[:, 3] > 0).all() and (head[:, 4] > 0).all()
-                  and (np.isfinite(scores) & (scores >= 0) & (scores <= 1)).all())
-            if ok:
-                parsed = head, scores
+                for i in has7.tolist():
+                    texts[i], sc = texts[i].rsplit(" ", 1)
+                    scores[i] = float(sc)
+            parts = [t.rsplit(" ", 1) for t in texts]
+            counts = [q[1] for q in parts]
+            head = np.fromstring(" ".join([q[0] for q in parts]), dtype=np.int64, sep=" ")
+            if head.size == 5 * n:
+                head = head.reshape(n, 5)
+                ok = ((head[:, 0] >= 0).all() and (head[:, 3] > 0).all() and (head[:, 4] > 0).all()
+                      and (np.isfinite(scores) & (scores >= 0) & (scores <= 1)).all())
+                if ok:
+                    parsed = head, scores
         except ValueError:
             parsed = None
     if parsed is None:
+        rows = [t.split(" ") for t in (raw.strip() for raw in text.splitlines()) if t]
         _check_lines_slow(rows, lines, ncol, with_scores, path)  # raises
         raise MOTSFormatError("could not parse the file", path)  # pragma: no cover (slow check raises)
     head, scores = parsed
     frames, ids, classes, hs, ws = (np.ascontiguousarray(head[:, i]) for i in range(5))
-    counts = [r[5] for r in rows]
     if len(frames) and size is None:
         size = (int(hs[0]), int(ws[0]))
     if len(frames):

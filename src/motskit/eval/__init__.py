@@ -50,11 +50,11 @@ def _check_pair(seq: str, gt: Sequence, res: Sequence, validate: bool) -> None:
             ids = det.ids if name == "result" else det.ids[det.classes != IGNORE]
             if len(np.unique(ids)) != len(ids):
                 raise ValueError(f"sequence {seq}, frame {t}: {name} has a track id more than once")
-            if len(det) > 1:
-                rles = det.get_rles()
-                if mk.rle_area([mk.rle_merge(rles)])[0] != det.areas.sum():
-                    raise ValueError(f"sequence {seq}, frame {t}: {name} masks overlap "
-                                     "(masks in one frame must be disjoint)")
+            pair = mk.overlapping_pair(det.get_rles())
+            if pair is not None:
+                raise ValueError(f"sequence {seq}, frame {t}: {name} masks {pair[0]} and {pair[1]} (ids "
+                                 f"{det.ids[pair[0]]} and {det.ids[pair[1]]}) overlap; masks in one frame "
+                                 "must be disjoint")
 
 
 def evaluate_sequence(gt: Sequence, res: Sequence, class_ids) -> dict[int, dict]:

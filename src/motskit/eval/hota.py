@@ -52,6 +52,8 @@ def eval_sequence(data: ClassSeqData) -> dict:
         if len(g) == 0 or len(k) == 0:
             continue
         sim = data.similarity[t]
+        if not sim.any():  # no overlap at all: adds nothing, matches nothing (exactly)
+            continue
         denom = sim.sum(0)[np.newaxis, :] + sim.sum(1)[:, np.newaxis] - sim
         sim_iou = np.zeros_like(sim)
         m = denom > 0 + EPS

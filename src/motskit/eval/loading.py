@@ -26,7 +26,8 @@ def _length_from_layout(root: Path, seq: str) -> int | None:
     return None
 
 
-def load_for_eval(gt_dir, results_dir, seqmap=None, sequences=None) -> tuple[dict[str, Sequence], dict[str, Sequence]]:
+def load_for_eval(gt_dir, results_dir, seqmap=None, sequences=None,
+                  progress: bool = False) -> tuple[dict[str, Sequence], dict[str, Sequence]]:
     """Load `<gt_dir>/<seq>.txt` (or a dataset root holding instances_txt/) and
     `<results_dir>/<seq>.txt` for every sequence of the seqmap (else every GT file).
 
@@ -63,7 +64,12 @@ def load_for_eval(gt_dir, results_dir, seqmap=None, sequences=None) -> tuple[dic
             raise MOTSFormatError(f"no result file for sequence {seq} (an empty file means no output)",
                                   results_dir / f"{seq}.txt")
     gt, res = {}, {}
-    for seq, n in sorted(lengths.items()):
+    items = sorted(lengths.items())
+    if progress:
+        from tqdm import tqdm
+
+        items = tqdm(items, desc="reading", unit="seq")
+    for seq, n in items:
         g = read_txt(txt_dir / f"{seq}.txt", num_frames=n, name=seq)
         size = (g.height, g.width) if g.height else None
         r = read_txt(results_dir / f"{seq}.txt", num_frames=n, size=size, with_scores=True, name=seq)
