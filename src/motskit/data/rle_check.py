@@ -70,36 +70,28 @@ def _rle_totals(counts: list) -> tuple[np.ndarray, np.ndarray]:
         m = np.flatnonzero(glen > k)
         x[m] |= low[start_idx[m] + k] << (5 * k)
     negm = (c[end_idx] & np.uint8(0x10)) != 0
-    x[negm] -= (np.ones(1, dt) << (5 * glen[negm]).astype(dt))
+    x -= negm.astype(dt) << (5 * glen).astype(dt)  # sign extension of negative groups
+    x = x.astype(np.int64, copy=False)
     # string (non-empty index) of each group, and the group index within its string
     sc = np.repeat(np.arange(len(ne), dtype=np.int32), lens[ne])
     gs = sc[end_idx]
-    first = np.empty(len(ne), np.int64)
     cnt = np.bincount(gs, minlength=len(ne))
-    first[0] = 0
+    first = np.zeros(len(ne), np.int64)
     np.cumsum(cnt[:-1], out=first[1:])
-    idx = np.arange(ng, dtype=np.int32) - first[gs].astype(np.int32)
+    first_g = first[gs]
+    idx = np.arange(ng) - first_g
     odd = (idx & 1).astype(bool)
-    even = ~odd
-    is0 = idx == 0
-    even &= ~is0
-    sub_tot = np.zeros(len(ne), np.int64)
-    sub_tot += x[is0]
-    anyneg = x[is0] < 0
+    even = ~odd & (idx > 0)
+    # per-chain prefix sums without compaction: masked cumsum minus its value before the string
+    runs = x.copy()
     for sel in (odd, even):
-        xs = x[sel].astype(np.int64)
-        if not len(xs):
-            continue
-        g = gs[sel]
-        cs = np.cumsum(xs)
-        cnt = np.bincount(g, minlength=len(ne))
-        startpos = np.cumsum(cnt) - cnt
-        base = np.concatenate([[0], cs])[startpos]
-        runs = cs - base[g]
-        neg_r = runs < 0
-        if neg_r.any():
-            anyneg[np.unique(g[neg_r])] = True
-        sub_tot += np.bincount(g, weights=runs, minlength=len(ne)).astype(np.int64)
-    totals[ne] = sub_tot
+        cs = np.cumsum(np.where(sel, x, 0))
+        before = np.concatenate([[0], cs])[first_g]
+        np.copyto(runs, cs - before, where=sel)
+    neg = runs < 0
+    anyneg = np.zeros(len(ne), bool)
+    if neg.any():
+        anyneg[np.unique(gs[neg])] = True
+    totals[ne] = np.bincount(gs, weights=runs, minlength=len(ne)).astype(np.int64)
     ok[ne[anyneg]] = False
     return totals, ok
