@@ -95,3 +95,11 @@ def test_gradients_flow_through_all_branches():
     net(fg, env, box).pow(2).sum().backward()
     for name, prm in net.named_parameters():
         assert prm.grad is not None and torch.isfinite(prm.grad).all(), name
+
+
+def test_width_multiplier_shrinks_the_network():
+    small = PointTrackNet(width=0.25)
+    n_small = sum(x.numel() for x in small.parameters())
+    assert n_small < spec_param_count() / 10
+    with torch.no_grad():
+        assert small.eval()(*inputs(2, 9, 4)).shape == (2, 32)

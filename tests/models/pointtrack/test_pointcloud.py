@@ -186,30 +186,20 @@ def test_bad_input_errors():
 
 
 def test_crops_give_the_frame_features():
-    """Training crops (dataset.py) go through the same builder and give the same features."""
+    """Training crops (dataset.py), batched, give the frame builder's features for the same ranks."""
     img, m, cls = random_frame(7, overlap=False)
-    cfg = PointCloudConfig(n_fg=16, n_env=8)
-    which = [i for i in range(len(m)) if cls[i] != 10]
-    crops = extract_crops(img, m, cls, which, cfg.grow)
-    full = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
-                              torch.Generator().manual_seed(0))
-    sel = torch.tensor(which)
-    fg_idx, env_idx = full.fg_idx[sel], full.env_idx[sel]
-    # inject the same ranks crop by crop
-    from motskit.models.pointtrack import dataset as ds
-
-    parts = []
-    for k, i in enumerate(which):
-        g = torch.Generator()
-        pcs = ds.crop_point_clouds([crops[i]], cfg, g)  # sampled
-        assert pcs.fg_count.item() == full.fg_count[i].item() and pcs.env_count.item() == full.env_count[i].item()
-        cr = crops[i]
-        lab = torch.from_numpy(cr.labels)
-        masks = torch.stack([lab == 1, lab == 2, lab == 3, lab == 4])
-        pc = build_point_clouds(torch.from_numpy(cr.image), masks, torch.tensor([cr.cls, cr.cls, ds.OTHER_CLASS, 10]),
-                                cfg, select=torch.tensor([0]), fg_idx=fg_idx[k:k + 1], env_idx=env_idx[k:k + 1])
-        parts.append(pc)
-    torch.testing.assert_close(torch.cat([p.fg for p in parts]), full.fg[sel], atol=1e-6, rtol=0)
-    torch.testing.assert_close(torch.cat([p.env for p in parts]), full.env[sel], atol=1e-6, rtol=0)
-    boxes = crop_point_clouds([crops[i] for i in which], cfg, torch.Generator().manual_seed(0)).box
-    torch.testing.assert_close(boxes, full.box[sel], atol=1e-5, rtol=0)
+    for aware in (True, False):
+        cfg = PointCloudConfig(n_fg=16, n_env=8, class_aware=aware)
+        which = [i for i in range(len(m)) if cls[i] != 10]
+        crops = extract_crops(img, m, cls, which, cfg.grow)
+        full = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
+                                  torch.Generator().manual_seed(0))
+        sel = torch.tensor(which)
+        sampled = crop_point_clouds([crops[i] for i in which], cfg, torch.Generator().manual_seed(0))
+        assert torch.equal(sampled.fg_count, full.fg_count[sel]) and torch.equal(sampled.env_count, full.env_count[sel])
+        pc = crop_point_clouds([crops[i] for i in which], cfg, fg_idx=full.fg_idx[sel], env_idx=full.env_idx[sel])
+        torch.testing.assert_close(pc.fg, full.fg[sel], atol=1e-6, rtol=0)
+        torch.testing.assert_close(pc.env, full.env[sel], atol=1e-6, rtol=0)
+        torch.testing.assert_close(pc.box, full.box[sel], atol=1e-5, rtol=0)
+        torch.testing.assert_close(pc.centres, full.centres[sel], atol=1e-9, rtol=0)
+        assert torch.equal(pc.boxes, full.boxes[sel])

@@ -66,6 +66,7 @@ class NetworkConfig:
     box_dim: int = 64
     num_classes: int = 0  # one-hot class input appended to the fusion vector (0: none)
     negative_slope: float = 0.01  # LeakyReLU
+    width: float = 1.0  # hidden channel multiplier (1.0: the spec's network; < 1 for small CPU models)
 
 
 @dataclass

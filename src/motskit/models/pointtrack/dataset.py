@@ -21,8 +21,15 @@ import torch
 from motskit.data.classes import IGNORE
 from motskit.data.containers import Sequence
 from motskit.data.kitti_mots import KittiMOTSLayout
-from motskit.models.pointtrack.config import PointCloudConfig
-from motskit.models.pointtrack.pointcloud import PointClouds, box_code, build_point_clouds
+from motskit.models.pointtrack.config import (
+    CATEGORY_CODES,
+    LABEL_BACKGROUND,
+    LABEL_IGNORE,
+    LABEL_OTHER_CLASS,
+    LABEL_SAME_CLASS,
+    PointCloudConfig,
+)
+from motskit.models.pointtrack.pointcloud import PointClouds, _sample_segments, box_code
 
 OTHER_CLASS = 0  # class id given to the union of other-class instances inside a crop
 
@@ -34,6 +41,7 @@ class Crop:
     box: np.ndarray  # (4,) tight box (x0, y0, x1, y1), exclusive, image coordinates
     image_size: tuple[int, int]  # (H, W)
     cls: int
+    origin: tuple[int, int]  # (row, col) of the crop's top-left pixel in the image
 
 
 def extract_crops(image: np.ndarray, masks: np.ndarray, classes: np.ndarray, which, grow: float) -> dict[int, Crop]:
@@ -60,26 +68,56 @@ def extract_crops(image: np.ndarray, masks: np.ndarray, classes: np.ndarray, whi
                 if kind == prio:
                     lab[masks[j][sl]] = val
         lab[masks[i][sl]] = 1
-        out[int(i)] = Crop(image[sl].copy(), lab, np.array([x0, y0, x1 + 1, y1 + 1], dtype=np.int64), (H, W), c)
+        out[int(i)] = Crop(image[sl].copy(), lab, np.array([x0, y0, x1 + 1, y1 + 1], dtype=np.int64), (H, W), c, (int(cy0), int(cx0)))
     return out
 
 
 def crop_point_clouds(crops: list[Crop], cfg: PointCloudConfig, generator: torch.Generator | None = None,
-                      train: bool = False, device="cpu") -> PointClouds:
-    """Point clouds of crops, through the same batched builder as whole frames (a crop is
-    the object's grown, clipped box, so growing inside it gives the crop back)."""
-    parts = []
-    for cr in crops:
-        img = torch.from_numpy(cr.image).to(device)
-        lab = torch.from_numpy(cr.labels).to(device)
-        masks = torch.stack([lab == 1, lab == 2, lab == 3, lab == 4])
-        classes = torch.tensor([cr.cls, cr.cls, OTHER_CLASS, IGNORE], device=device)
-        pc = build_point_clouds(img, masks, classes, cfg, generator, select=torch.tensor([0], device=device),
-                                train=train)
-        pc.box = box_code(torch.from_numpy(cr.box[None]).to(device), cr.image_size, cfg)
-        pc.boxes = torch.from_numpy(cr.box[None]).to(device)
-        parts.append(pc)
-    return PointClouds.cat(parts)
+                      train: bool = False, device="cpu", fg_idx=None, env_idx=None) -> PointClouds:
+    """Point clouds of K crops in one batched pass (the training path). A crop is the
+    object's grown, clipped box, so its pixel lists, centre and features are the ones the
+    frame builder gives (test_pointcloud checks it); the sampling core is shared."""
+    dev = torch.device(device)
+    k = len(crops)
+    ch = torch.tensor([c.labels.shape[0] for c in crops], dtype=torch.int64)
+    cw = torch.tensor([c.labels.shape[1] for c in crops], dtype=torch.int64)
+    area = ch * cw
+    seg_start = torch.cumsum(area, 0) - area
+    lab = torch.from_numpy(np.concatenate([c.labels.reshape(-1) for c in crops])).to(dev)
+    img = torch.from_numpy(np.concatenate([c.image.reshape(-1, 3) for c in crops])).to(dev)
+    ch, cw, area, seg_start = ch.to(dev), cw.to(dev), area.to(dev), seg_start.to(dev)
+    buf = (lab == 1).view(torch.uint8)
+    sp = _sample_segments(buf, seg_start, area, ch, cw, cfg, generator, fg_idx, env_idx)
+    cy = sp["cy"].to(torch.float32)[:, None]
+    cx = sp["cx"].to(torch.float32)[:, None]
+
+    def feats(pos, count):
+        p = torch.where(count[:, None] > 0, pos, seg_start[:, None])
+        loc = p - seg_start[:, None]
+        r = loc // cw[:, None]
+        out = torch.empty((k, pos.shape[1], 5), dtype=torch.float32, device=dev)
+        out[..., :3] = img[p].to(torch.float32) / 255.0
+        out[..., 3] = (r.to(torch.float32) - cy) / cfg.offset_scale
+        out[..., 4] = ((loc - r * cw[:, None]).to(torch.float32) - cx) / cfg.offset_scale
+        return out * (count > 0)[:, None, None], p
+
+    fg, _ = feats(sp["fp"], sp["fg_count"])
+    env5, ep = feats(sp["ep"], sp["env_count"])
+    if cfg.class_aware:
+        lut = [LABEL_BACKGROUND, LABEL_BACKGROUND, LABEL_SAME_CLASS, LABEL_OTHER_CLASS, LABEL_IGNORE]
+    else:
+        lut = [LABEL_BACKGROUND, LABEL_BACKGROUND, LABEL_SAME_CLASS, LABEL_BACKGROUND, LABEL_BACKGROUND]
+    codes = torch.tensor(CATEGORY_CODES, dtype=torch.float32, device=dev)[torch.tensor(lut, device=dev)]
+    env = torch.cat([env5, codes[lab[ep].to(torch.int64)]], dim=2) * (sp["env_count"] > 0)[:, None, None]
+    if train and cfg.shift_sigma > 0:
+        fg[..., 3:5] += torch.randn(fg[..., 3:5].shape, generator=generator, device=dev) * cfg.shift_sigma
+        env[..., 3:5] += torch.randn(env[..., 3:5].shape, generator=generator, device=dev) * cfg.shift_sigma
+    boxes = torch.from_numpy(np.stack([c.box for c in crops])).to(dev)
+    sizes = torch.tensor([c.image_size for c in crops], device=dev)
+    origin = torch.tensor([c.origin for c in crops], dtype=torch.float64, device=dev)
+    cyx = torch.stack([sp["cy"], sp["cx"]], 1) + origin
+    return PointClouds(fg, env, box_code(boxes, sizes, cfg), sp["fg_idx"], sp["env_idx"], sp["fg_count"],
+                       sp["env_count"], boxes, cyx)
 
 
 class TrackData:
@@ -132,6 +170,19 @@ class TrackData:
         if len(self._cache) > self.frame_cache:
             self._cache.popitem(last=False)
         return out
+
+    def preload(self, progress: bool = False) -> int:
+        """Extract the crops of every frame that has a track appearance (up to the cache size)."""
+        keys = sorted({(s, t) for apps in self.tracks.values() for tr in apps for s, t, _ in tr})
+        keys = keys[: self.frame_cache]
+        it = keys
+        if progress:
+            from tqdm import tqdm
+
+            it = tqdm(keys, desc="crops", unit="frame", leave=False)
+        for s, t in it:
+            self.frame_crops(s, t)
+        return len(keys)
 
     def crop(self, seq: str, t: int, oid: int) -> Crop:
         return self.frame_crops(seq, t)[oid]

@@ -47,25 +47,32 @@ class PointTrackNet(nn.Module):
     """fg (B, P, 5) [BGR, dv, du], env (B, Q, 8) [BGR, dv, du, code3], box (B, box_dim)
     [, cls (B, num_classes) one-hot] -> (B, emb_dim)."""
 
-    def __init__(self, emb_dim: int = 32, box_dim: int = 64, num_classes: int = 0, negative_slope: float = 0.01):
+    def __init__(self, emb_dim: int = 32, box_dim: int = 64, num_classes: int = 0, negative_slope: float = 0.01,
+                 width: float = 1.0):
         super().__init__()
         s = negative_slope
         self.num_classes = num_classes
-        self.fg_offset = _stream([2, 64, 128, 256], True, s)
-        self.fg_colour = _stream([3, 64, 128, 256], True, s)
-        self.head_avg = _stream([512, 256, 512], True, s).append(nn.Conv1d(512, 64, 1)).append(nn.LeakyReLU(s))
-        self.head_max = _stream([512, 256, 512], True, s).append(nn.Conv1d(512, 64, 1)).append(nn.LeakyReLU(s))
-        self.attention = nn.Conv1d(128, 1, 1)
-        self.env_offset = _stream([2, 64, 128, 128], False, s)
-        self.env_colour = _stream([3, 64, 128, 256], False, s)
-        self.env_category = _stream([3, 64, 128, 128], False, s)
-        self.env_fusion = _stream([512, 256, 512, 256], False, s)
-        self.fusion = nn.Sequential(nn.Linear(64 + 64 + 512 + 256 + box_dim + num_classes, 256),
-                                    nn.LeakyReLU(s), nn.Linear(256, emb_dim))
+
+        def c(n):  # hidden widths scale with `width` (1.0: the spec's network)
+            return max(4, int(round(n * width)))
+
+        self.fg_offset = _stream([2, c(64), c(128), c(256)], True, s)
+        self.fg_colour = _stream([3, c(64), c(128), c(256)], True, s)
+        f = 2 * c(256)
+        self.head_avg = _stream([f, c(256), c(512)], True, s).append(nn.Conv1d(c(512), c(64), 1)).append(nn.LeakyReLU(s))
+        self.head_max = _stream([f, c(256), c(512)], True, s).append(nn.Conv1d(c(512), c(64), 1)).append(nn.LeakyReLU(s))
+        self.attention = nn.Conv1d(2 * c(64), 1, 1)
+        self.env_offset = _stream([2, c(64), c(128), c(128)], False, s)
+        self.env_colour = _stream([3, c(64), c(128), c(256)], False, s)
+        self.env_category = _stream([3, c(64), c(128), c(128)], False, s)
+        e = 2 * c(128) + c(256)
+        self.env_fusion = _stream([e, c(256), c(512), c(256)], False, s)
+        self.fusion = nn.Sequential(nn.Linear(2 * c(64) + f + c(256) + box_dim + num_classes, c(256)),
+                                    nn.LeakyReLU(s), nn.Linear(c(256), emb_dim))
 
     @classmethod
     def from_config(cls, cfg: NetworkConfig) -> "PointTrackNet":
-        return cls(cfg.emb_dim, cfg.box_dim, cfg.num_classes, cfg.negative_slope)
+        return cls(cfg.emb_dim, cfg.box_dim, cfg.num_classes, cfg.negative_slope, cfg.width)
 
     def forward(self, fg, env, box, fg_mask=None, env_mask=None, cls=None) -> torch.Tensor:
         fg = fg.transpose(1, 2)  # (B, 5, P)
@@ -104,9 +111,11 @@ class EmbeddingModel(nn.Module):
         self.emb_dim = cfg.net.emb_dim
         if cfg.mode == "per_class":
             self.nets = nn.ModuleDict({str(c): PointTrackNet(cfg.net.emb_dim, cfg.net.box_dim, 0,
-                                                             cfg.net.negative_slope) for c in self.class_ids})
+                                                             cfg.net.negative_slope, cfg.net.width)
+                                       for c in self.class_ids})
         else:
-            self.net = PointTrackNet(cfg.net.emb_dim, cfg.net.box_dim, len(self.class_ids), cfg.net.negative_slope)
+            self.net = PointTrackNet(cfg.net.emb_dim, cfg.net.box_dim, len(self.class_ids), cfg.net.negative_slope,
+                                     cfg.net.width)
 
     def forward(self, fg, env, box, classes, fg_mask=None, env_mask=None) -> torch.Tensor:
         classes = classes.to(torch.int64)

@@ -75,12 +75,20 @@ def sample_ranks(counts: torch.Tensor, n: int, generator: torch.Generator | None
 
 def box_code(boxes: torch.Tensor, image_size: tuple[int, int], cfg: PointCloudConfig) -> torch.Tensor:
     """(K, 4) exclusive boxes -> (K, 4 * freqs * 2) sin/cos position code (spec §1).
+    image_size: (h, w), or a (K, 2) tensor of per-box sizes.
 
     Normalised by the image size (or PointTrack's fixed 1242x375 with box_norm='kitti'),
     then (cx, cy, w + 1, h + 1) (the +1 after normalising is PointTrack's), x100, times
     1/1000^(k/freqs); the first half is sin, the second cos, value-major."""
-    h, w = KITTI_SIZE if cfg.box_norm == "kitti" else image_size
-    b = boxes.to(torch.float32) / torch.tensor([w, h, w, h], dtype=torch.float32, device=boxes.device)
+    if cfg.box_norm == "kitti":
+        image_size = KITTI_SIZE
+    if isinstance(image_size, torch.Tensor) and image_size.dim() == 2:  # per-row (h, w)
+        hw = image_size.to(device=boxes.device, dtype=torch.float32)
+        div = torch.stack([hw[:, 1], hw[:, 0], hw[:, 1], hw[:, 0]], 1)
+    else:
+        h, w = (int(v) for v in image_size)
+        div = torch.tensor([w, h, w, h], dtype=torch.float32, device=boxes.device)
+    b = boxes.to(torch.float32) / div
     v = torch.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2,
                      b[:, 2] - b[:, 0] + 1, b[:, 3] - b[:, 1] + 1], dim=1) * 100.0
     k = torch.arange(cfg.box_freqs, dtype=torch.float32, device=boxes.device)
@@ -124,15 +132,9 @@ def build_point_clouds(
     k = len(sel)
     u8 = masks.view(torch.uint8) if masks.dtype == torch.bool else (masks != 0).view(torch.uint8)
 
-    # tight boxes of all M masks: given (e.g. from the RLEs), or from row/column occupancy
-    # (uint8 amax is one cheap pass over the masks)
+    # tight boxes of all M masks: given (e.g. from the RLEs), or from the masks
     if boxes is None:
-        rows = u8.amax(2) > 0  # (M, H)
-        cols = u8.amax(1) > 0  # (M, W)
-        ar_h = torch.arange(H, device=dev)
-        ar_w = torch.arange(W, device=dev)
-        boxes = torch.stack([torch.where(cols, ar_w, W).amin(1), torch.where(rows, ar_h, H).amin(1),
-                             torch.where(cols, ar_w, -1).amax(1) + 1, torch.where(rows, ar_h, -1).amax(1) + 1], 1)
+        boxes = mask_boxes(u8)
     boxes = torch.as_tensor(boxes, device=dev).to(torch.int64).reshape(m_all, 4)
     mb = boxes
     tb = boxes[sel]
@@ -158,47 +160,10 @@ def build_point_clouds(
     for j, a, b, c, d, o, ok in bx:
         if ok:
             buf[o:o + (b - a) * (d - c)].view(b - a, d - c).copy_(u8[j, a:b, c:d])
-    fg_pos = buf.nonzero().reshape(-1)  # sorted flat buffer positions of all mask pixels
-    fg_off = torch.searchsorted(fg_pos, seg_start)
-    fg_count = torch.searchsorted(fg_pos, seg_end) - fg_off
-    env_count = area - fg_count
-    env_ord0 = seg_start - fg_off  # environment pixels before each segment
-
-    # centre of mass (row, col), exact integer sums without per-pixel work: mask pixels per
-    # crop row from searches of the row boundaries, and the sum of flat positions from a
-    # prefix sum (sum of columns = sum of positions - width * sum of rows)
-    hc = int(ch.max()) if k else 0
-    rb = torch.minimum(seg_start[:, None] + torch.arange(hc + 1, device=dev)[None] * cw[:, None], seg_end[:, None])
-    per_row = torch.diff(torch.searchsorted(fg_pos, rb), dim=1)  # (K, hc)
-    sum_r = (per_row * torch.arange(hc, device=dev)[None]).sum(1)
-    cs = torch.cat([fg_pos.new_zeros(1), torch.cumsum(fg_pos, 0)])
-    sum_pos = cs[fg_off + fg_count] - cs[fg_off] - fg_count * seg_start
-    sum_c = sum_pos - cw * sum_r
-    cnt = fg_count.clamp(min=1).to(torch.float64)
-    cy = cy0.to(torch.float64) + sum_r.to(torch.float64) / cnt
-    cx = cx0.to(torch.float64) + sum_c.to(torch.float64) / cnt
-
-    if fg_idx is None:
-        fg_idx = sample_ranks(fg_count, cfg.n_fg, generator)
-    if env_idx is None:
-        env_idx = sample_ranks(env_count, cfg.n_env, generator)
-    fg_idx = torch.as_tensor(fg_idx, device=dev).to(torch.int64)
-    env_idx = torch.as_tensor(env_idx, device=dev).to(torch.int64)
-    if fg_idx.shape != (k, cfg.n_fg) or env_idx.shape != (k, cfg.n_env):
-        raise ValueError(f"injected ranks {tuple(fg_idx.shape)}, {tuple(env_idx.shape)} != "
-                         f"{(k, cfg.n_fg)}, {(k, cfg.n_env)}")
-    if (fg_idx >= fg_count[:, None].clamp(min=1)).any() or (env_idx >= env_count[:, None].clamp(min=1)).any() \
-            or (fg_idx < 0).any() or (env_idx < 0).any():
-        raise ValueError("injected ranks beyond the objects' pixel counts")
-
-    # flat buffer positions of the sampled points. Environment rank q of segment s is the
-    # Q-th environment pixel overall (Q = env_ord0[s] + q); it sits at Q + #{i: g_i <= Q}
-    # with g_i = fg_pos[i] - i the environment pixels before mask pixel i, so no second
-    # nonzero over the crops is needed.
-    fp = fg_pos[(fg_off[:, None] + fg_idx).clamp(max=max(len(fg_pos) - 1, 0))] if len(fg_pos) else fg_idx * 0
-    q = env_ord0[:, None] + env_idx
-    g = fg_pos - torch.arange(len(fg_pos), device=dev)  # non-decreasing
-    ep = q + torch.searchsorted(g, q, right=True)
+    sp = _sample_segments(buf, seg_start, area, ch, cw, cfg, generator, fg_idx, env_idx)
+    fg_count, env_count, fp, ep, fg_idx, env_idx = sp["fg_count"], sp["env_count"], sp["fp"], sp["ep"], sp["fg_idx"], sp["env_idx"]
+    cy = cy0.to(torch.float64) + sp["cy"]
+    cx = cx0.to(torch.float64) + sp["cx"]
     fy, fx = _rowcol(fp, fg_count, seg_start, cw, cy0, cx0)
     ey, ex = _rowcol(ep, env_count, seg_start, cw, cy0, cx0)
     cy32, cx32 = cy.to(torch.float32)[:, None], cx.to(torch.float32)[:, None]
@@ -234,6 +199,74 @@ def build_point_clouds(
     bcode = box_code(tight, (H, W), cfg) * nonempty[:, None]
     return PointClouds(fg_feat, env_feat, bcode, fg_idx, env_idx, fg_count, env_count, tight,
                        torch.stack([cy, cx], dim=1))
+
+
+def _sample_segments(buf, seg_start, area, ch, cw, cfg, generator, fg_idx=None, env_idx=None) -> dict:
+    """The sampling core on a ragged buffer of K row-major crops (1 = the object's mask):
+    counts, centres of mass within the crops, ranks and the flat buffer positions of the
+    sampled foreground (fp) and environment (ep) points."""
+    dev = buf.device
+    k = len(seg_start)
+    seg_end = seg_start + area
+    fg_pos = buf.nonzero().reshape(-1)  # sorted flat buffer positions of all mask pixels
+    fg_off = torch.searchsorted(fg_pos, seg_start)
+    fg_count = torch.searchsorted(fg_pos, seg_end) - fg_off
+    env_count = area - fg_count
+    env_ord0 = seg_start - fg_off  # environment pixels before each segment
+
+    # centre of mass (row, col), exact integer sums without per-pixel work: mask pixels per
+    # crop row from searches of the row boundaries, and the sum of flat positions from a
+    # prefix sum (sum of columns = sum of positions - width * sum of rows)
+    hc = int(ch.max()) if k else 0
+    rb = torch.minimum(seg_start[:, None] + torch.arange(hc + 1, device=dev)[None] * cw[:, None], seg_end[:, None])
+    per_row = torch.diff(torch.searchsorted(fg_pos, rb), dim=1)  # (K, hc)
+    sum_r = (per_row * torch.arange(hc, device=dev)[None]).sum(1)
+    cs = torch.cat([fg_pos.new_zeros(1), torch.cumsum(fg_pos, 0)])
+    sum_pos = cs[fg_off + fg_count] - cs[fg_off] - fg_count * seg_start
+    sum_c = sum_pos - cw * sum_r
+    cnt = fg_count.clamp(min=1).to(torch.float64)
+    cy = sum_r.to(torch.float64) / cnt
+    cx = sum_c.to(torch.float64) / cnt
+
+    if fg_idx is None:
+        fg_idx = sample_ranks(fg_count, cfg.n_fg, generator)
+    if env_idx is None:
+        env_idx = sample_ranks(env_count, cfg.n_env, generator)
+    fg_idx = torch.as_tensor(fg_idx, device=dev).to(torch.int64)
+    env_idx = torch.as_tensor(env_idx, device=dev).to(torch.int64)
+    if fg_idx.shape != (k, cfg.n_fg) or env_idx.shape != (k, cfg.n_env):
+        raise ValueError(f"injected ranks {tuple(fg_idx.shape)}, {tuple(env_idx.shape)} != "
+                         f"{(k, cfg.n_fg)}, {(k, cfg.n_env)}")
+    if (fg_idx >= fg_count[:, None].clamp(min=1)).any() or (env_idx >= env_count[:, None].clamp(min=1)).any() \
+            or (fg_idx < 0).any() or (env_idx < 0).any():
+        raise ValueError("injected ranks beyond the objects' pixel counts")
+
+    # flat buffer positions of the sampled points. Environment rank q of segment s is the
+    # Q-th environment pixel overall (Q = env_ord0[s] + q); it sits at Q + #{i: g_i <= Q}
+    # with g_i = fg_pos[i] - i the environment pixels before mask pixel i, so no second
+    # nonzero over the crops is needed.
+    fp = fg_pos[(fg_off[:, None] + fg_idx).clamp(max=max(len(fg_pos) - 1, 0))] if len(fg_pos) else fg_idx * 0
+    q = env_ord0[:, None] + env_idx
+    g = fg_pos - torch.arange(len(fg_pos), device=dev)  # non-decreasing
+    ep = q + torch.searchsorted(g, q, right=True)
+    return dict(fg_count=fg_count, env_count=env_count, fp=fp, ep=ep, fg_idx=fg_idx, env_idx=env_idx, cy=cy, cx=cx)
+
+
+def mask_boxes(u8: torch.Tensor) -> torch.Tensor:
+    """(M, H, W) uint8 0/1 masks -> (M, 4) int64 tight boxes (x0, y0, x1, y1), exclusive;
+    zeros for empty masks. Row occupancy reads the rows as the widest integer words that
+    divide W (a word of 0/1 bytes is > 0 iff a byte is set); columns need a byte-wise max."""
+    m, H, W = u8.shape
+    dev = u8.device
+    u8 = u8.contiguous()
+    word = next((d for d, nb in ((torch.int64, 8), (torch.int32, 4), (torch.int16, 2)) if W % nb == 0), None)
+    rows = (u8.view(word) if word is not None else u8).amax(2) > 0  # (M, H)
+    cols = u8.amax(1) > 0  # (M, W)
+    ar_h = torch.arange(H, device=dev)
+    ar_w = torch.arange(W, device=dev)
+    out = torch.stack([torch.where(cols, ar_w, W).amin(1), torch.where(rows, ar_h, H).amin(1),
+                       torch.where(cols, ar_w, -1).amax(1) + 1, torch.where(rows, ar_h, -1).amax(1) + 1], 1)
+    return torch.where(rows.any(1)[:, None], out, 0)
 
 
 def _rowcol(pos, count, seg_start, cw, cy0, cx0):

@@ -116,6 +116,7 @@ def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = Tr
     if not any(ntracks.values()):
         raise ValueError(f"{root}: no tracks of {list(ecfg.classes)} with >= {cfg.min_track_len} appearances "
                          f"in {', '.join(train_seqs)}")
+    n_pre = data.preload(progress and rank == 0)
     torch.manual_seed(cfg.seed)
     model = build_model(ecfg).to(dev)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -141,7 +142,7 @@ def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = Tr
                          extra={"root": str(root), "train_sequences": train_seqs, "val_sequences": val_seqs,
                                 "tracks": {CLASS_NAMES[c]: n for c, n in ntracks.items()}, "world_size": world,
                                 "resume": resume})
-        log(f"train sequences {train_seqs} ({', '.join(f'{CLASS_NAMES[c]} {n} tracks' for c, n in ntracks.items())}); "
+        log(f"{n_pre} frames of crops loaded; train sequences {train_seqs} ({', '.join(f'{CLASS_NAMES[c]} {n} tracks' for c, n in ntracks.items())}); "
             f"val {val_seqs}")
     lower = cfg.val_metric.upper() == "IDS"
     t_start = time.perf_counter()

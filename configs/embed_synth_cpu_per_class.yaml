@@ -1,0 +1,19 @@
+# As embed_synth_cpu.yaml with one network per class (the paper's choice), for the comparison.
+# Per-class networks at a quarter of the spec's widths, 128 + 64 points,
+# 16 tracks x 3 crops per class and step, stopped after 12.5 minutes of training.
+# Data: motskit synth --out /tmp/pt_synth --sequences 12 --frames 80 --scenario mixed --seed 7 --val-fraction 0.34
+# Train: nice -n 10 motskit train embed --data /tmp/pt_synth --config configs/embed_synth_cpu_per_class.yaml --out /tmp/pt_run_pc
+embedder:
+  classes: [car, pedestrian]
+  mode: per_class
+  points: {n_fg: 128, n_env: 64}
+  net: {width: 0.25}
+tracks_per_batch: 16
+steps_per_epoch: 100
+epochs: 30
+milestones: [20, 26]
+max_minutes: 12.5
+val_max_frames: 40
+threads: 1
+tracker: default
+val_metric: IDS
