@@ -34,6 +34,9 @@ class LevelTargets:
     pos: torch.Tensor
     masks: torch.Tensor
 
+    def to(self, device) -> "LevelTargets":
+        return LevelTargets(self.cate.to(device), self.pos.to(device), self.masks.to(device))
+
 
 def downsample_masks(masks: torch.Tensor, stride: int) -> torch.Tensor:
     """(N, H, W) bool -> (N, H / stride, W / stride) float32 in {0, 1}: a low-resolution
@@ -41,7 +44,7 @@ def downsample_masks(masks: torch.Tensor, stride: int) -> torch.Tensor:
     if masks.shape[0] == 0:
         h, w = masks.shape[1:]
         return torch.zeros((0, h // stride, w // stride), dtype=torch.float32, device=masks.device)
-    frac = F.avg_pool2d(masks[:, None].float(), kernel_size=stride, stride=stride)[:, 0]
+    frac = F.avg_pool2d(masks[:, None].float(), kernel_size=stride, stride=stride)[:, 0]  # no copy if float
     return (frac >= 0.5).float()
 
 
@@ -89,25 +92,25 @@ def build_targets(
     if height % mask_stride or width % mask_stride:
         raise ValueError(f"input size {height}x{width} not divisible by the mask stride {mask_stride}")
     dev = masks.device
-    small = downsample_masks(masks, mask_stride)
 
-    # Per-object geometry on the CPU (a handful of scalars per object).
-    m_cpu = masks.cpu()
-    area = m_cpu.flatten(1).sum(1).double()
-    rows, cols = m_cpu.any(2), m_cpu.any(1)
-    ys = torch.arange(height, dtype=torch.float64)
-    xs = torch.arange(width, dtype=torch.float64)
-    geo = []
-    for i in range(n):
-        if area[i] == 0 or not bool(small[i].any()):
-            continue
-        r = torch.nonzero(rows[i])[:, 0]
-        c = torch.nonzero(cols[i])[:, 0]
-        bw = float(c[-1] - c[0] + 1)
-        bh = float(r[-1] - r[0] + 1)
-        cy = float((m_cpu[i].sum(1).double() @ ys) / area[i])
-        cx = float((m_cpu[i].sum(0).double() @ xs) / area[i])
-        geo.append((i, bw, bh, cx, cy, float(area[i])))
+    # Per-object geometry, vectorised over objects; then a handful of scalars per object.
+    mf = masks.float()
+    rsum, csum = mf.sum(2), mf.sum(1)          # (N, H), (N, W) pixel counts
+    area = rsum.sum(1)
+    rows, cols = rsum > 0, csum > 0
+    ar_h = torch.arange(height, device=dev)
+    ar_w = torch.arange(width, device=dev)
+    big = height + width
+    y0 = torch.where(rows, ar_h, big).amin(1) if n else area
+    y1 = torch.where(rows, ar_h, -1).amax(1) if n else area
+    x0 = torch.where(cols, ar_w, big).amin(1) if n else area
+    x1 = torch.where(cols, ar_w, -1).amax(1) if n else area
+    cy = (rsum.double() @ ar_h.double()) / area.clamp(min=1).double() if n else area.double()
+    cx = (csum.double() @ ar_w.double()) / area.clamp(min=1).double() if n else area.double()
+    small = downsample_masks(mf, mask_stride)
+    ok = (area > 0) & (small.flatten(1).amax(1) > 0) if n else area > 0
+    geo = [(i, float(x1[i] - x0[i] + 1), float(y1[i] - y0[i] + 1), float(cx[i]), float(cy[i]), float(area[i]))
+           for i in torch.nonzero(ok)[:, 0].tolist()]
     geo.sort(key=lambda g: -g[5])  # largest first; smaller objects overwrite shared cells
 
     out = []

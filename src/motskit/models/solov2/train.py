@@ -1,7 +1,8 @@
 """SOLOv2 training loop (`motskit train seg`).
 
 SGD (momentum 0.9, weight decay 1e-4), linear warmup then step decay (x gamma at each
-epoch in lr_steps), gradient clipping (max-norm 35), AMP on CUDA only, a checkpoint every
+epoch in lr_steps), gradient clipping (max-norm 35), AMP (float16 + grad scaling) on CUDA
+only (optionally bfloat16 autocast on the CPU), a checkpoint every
 epoch with everything needed to resume (model, optimizer, scheduler, scaler, epoch, RNG
 states), an inference checkpoint (model + config + class list + version), a CSV metrics
 log and a run record. Multi-process through torchrun: DistributedDataParallel with nccl on
@@ -15,6 +16,7 @@ scaled it.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import math
@@ -64,7 +66,8 @@ class TrainSegConfig:
     lr_steps: tuple[int, ...] = (8, 11)  # epochs after which lr *= lr_gamma
     lr_gamma: float = 0.1
     grad_clip: float = 35.0
-    amp: bool = True                     # used on CUDA only
+    amp: bool = True                     # float16 autocast + grad scaling, on CUDA only
+    cpu_bf16: bool = False               # bfloat16 autocast on the CPU (fast with AMX / AVX512-BF16)
     seed: int = 0
     log_every: int = 20
     max_iters: int | None = None         # stop early (smoke tests)
@@ -109,6 +112,20 @@ def build_dataset(data, cfg: TrainSegConfig, split: str | None, transform):
     if not data.is_dir():
         raise FileNotFoundError(f"{data}: no such dataset root (a KITTI MOTS layout folder or a COCO .json)")
     return KittiMOTSSegDataset(data, split=split, transform=transform, frame_stride=cfg.frame_stride)
+
+
+class CollateWithTargets:
+    """Batch collation that also builds the targets (so DataLoader workers do it)."""
+
+    def __init__(self, mcfg: SOLOv2Config):
+        self.grids, self.ranges = tuple(mcfg.grids), tuple(mcfg.scale_ranges)
+        self.num_classes, self.sigma, self.stride = mcfg.num_classes, mcfg.sigma, mcfg.mask_stride
+
+    def __call__(self, samples):
+        b = collate(samples)
+        b["targets"] = [build_targets(m, lab, self.grids, self.ranges, self.num_classes, self.sigma, self.stride)
+                        for m, lab in zip(b["masks"], b["labels"])]
+        return b
 
 
 def _dist_info():
@@ -224,7 +241,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
             s = sampler
         else:
             s = RandomSampler(dataset, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
-        loader = DataLoader(dataset, batch_size=cfg.batch_size, sampler=s, collate_fn=collate,
+        loader = DataLoader(dataset, batch_size=cfg.batch_size, sampler=s, collate_fn=CollateWithTargets(mcfg),
                             num_workers=cfg.num_workers, drop_last=True,
                             generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch + 1))
         ddp_model.train()
@@ -235,10 +252,14 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
         acc = {"loss": 0.0, "loss_cate": 0.0, "loss_mask": 0.0, "num_pos": 0, "n": 0}
         for batch in bar:
             x = normalise(batch["images"].to(device), batch["sizes"], mcfg)
-            targets = [build_targets(m.to(device), lab.to(device), mcfg.grids, mcfg.scale_ranges,
-                                     mcfg.num_classes, mcfg.sigma, mcfg.mask_stride)
-                       for m, lab in zip(batch["masks"], batch["labels"])]
-            with torch.autocast(device.type, dtype=torch.float16, enabled=use_amp):
+            targets = [[lt.to(device) for lt in per_img] for per_img in batch["targets"]]
+            if use_amp:
+                ctx = torch.autocast("cuda", dtype=torch.float16)
+            elif device.type == "cpu" and cfg.cpu_bf16:
+                ctx = torch.autocast("cpu", dtype=torch.bfloat16)
+            else:
+                ctx = contextlib.nullcontext()
+            with ctx:
                 o = ddp_model(x)
             losses = criterion(o.cate_preds, o.kernel_preds, o.mask_feats, targets)
             opt.zero_grad(set_to_none=True)

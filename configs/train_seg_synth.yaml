@@ -1,0 +1,48 @@
+# SOLOv2 on `motskit synth` data, trained on a CPU in about 30 minutes (the recipe behind
+# src/motskit/weights/solov2_tiny_synth.pt).
+#
+# Data (640x192: KITTI's aspect ratio at about half its resolution; 24 sequences x 30
+# frames, the last 6 sequences are val.seqmap and never seen in training):
+#   motskit synth --out synth640 --sequences 24 --frames 30 --size 640x192 --seed 0
+# Train (1 CPU thread; the machine was shared):
+#   nice -n 10 motskit train seg --data synth640 --config configs/train_seg_synth.yaml --out runs/seg_synth
+# Evaluate on the held-out sequences:
+#   motskit eval-seg --weights runs/seg_synth/model_final.pt --data synth640 --split val
+#
+# Model: the narrow R18 `tiny` preset (1.3M parameters, ~5 MB), random init (no ImageNet
+# weights offline). The light scale ranges are halved because the input short side is 192
+# instead of 448 (objects are about half as big as the ranges were made for).
+# LR: the spec's COCO recipe is 0.01 for 16 images, i.e. 0.0025 for our batch of 4 by
+# linear scaling; training from scratch on a short schedule we use 6x that (0.015) with a
+# 100-iteration warmup, x0.1 after epoch 4 of 5 (~675 iterations: what fits 30 CPU
+# minutes at the ~2.6 s/iteration we got on the shared CPU), gradient clipping at 35. The seed paper's 0.05 (StepLR) is for
+# an unstated batch size and COCO-pretrained weights.
+model_preset: tiny
+model:
+  scale_ranges: [[1, 28], [14, 56], [28, 112], [56, 224], [112, 448]]
+  test_scale: [640, 192]
+augment:
+  short_sizes: [160, 176, 192, 208, 224]
+  max_long: 768
+  flip_prob: 0.5
+  brightness: 0.2
+  contrast: 0.2
+  saturation: 0.2
+  hue: 0.0            # hue jitter is slow on the CPU (HSV round trip)
+train_split: train
+frame_stride: 1
+num_workers: 1         # data + targets in one worker process, overlapping the step
+epochs: 5
+batch_size: 4
+lr: 0.015
+momentum: 0.9
+weight_decay: 0.0001
+warmup_iters: 100
+warmup_ratio: 0.01
+lr_steps: [4]
+lr_gamma: 0.1
+grad_clip: 35.0
+amp: true
+seed: 0
+log_every: 10
+num_threads: 1
