@@ -315,3 +315,25 @@ def test_real_frames_as_backgrounds(real_data, tmp_path):
     lay = KittiMOTSLayout(out)
     assert lay.image_size("0000") == (96, 320)
     read_txt(out / "instances_txt" / "0000.txt", num_frames=4, validate=True)
+
+
+def test_moving_camera_sequences(tmp_path):
+    """ego_prob=1: valid GT, and the road flows past (ground pixels change between frames)
+    while under a static camera they change only by exposure flicker and moving shadows."""
+    common = dict(width=240, height=80, frames=12, sequences=1, seed=4, noise_sigma=0, blur_sigma=0)
+    generate(tmp_path / "e", SynthConfig(ego_prob=1.0, **common), progress=False)
+    generate(tmp_path / "s", SynthConfig(ego_prob=0.0, **common), progress=False)
+    diffs = {}
+    for k in ("e", "s"):
+        lay = KittiMOTSLayout(tmp_path / k)
+        seq = read_txt(tmp_path / k / "instances_txt" / "0000.txt", num_frames=12, validate=True)
+        assert sum(len(d) for d in seq.frames.values()) > 10
+        a, b = lay.read_image("0000", 0).astype(int), lay.read_image("0000", 6).astype(int)
+        ia = cv2.imread(str(tmp_path / k / "instances" / "0000" / "000000.png"), cv2.IMREAD_UNCHANGED)
+        ib = cv2.imread(str(tmp_path / k / "instances" / "0000" / "000006.png"), cv2.IMREAD_UNCHANGED)
+        free = (ia == 0) & (ib == 0)
+        free[: int(0.5 * 80)] = False  # the ground only
+        diffs[k] = np.abs(a - b).sum(axis=2)[free].mean()
+    assert diffs["e"] > 3 * diffs["s"] and diffs["s"] < 10, diffs  # static: flicker and moving shadows only
+    rec = json.loads((tmp_path / "e" / "run.json").read_text())
+    assert rec["config"]["ego_prob"] == 1.0

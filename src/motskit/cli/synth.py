@@ -31,6 +31,8 @@ def register(sub) -> None:
     p.add_argument("--scenario", choices=SCENARIOS,
                    help="default | crossing (look-alike pairs that pass or swap) | mixed (val = crossing)")
     p.add_argument("--backgrounds", help="folder of real frames to use as backgrounds")
+    p.add_argument("--ego-prob", type=float, dest="ego_prob",
+                   help="probability that a sequence is driven (moving camera); default 0")
     p.add_argument("--val-fraction", type=float, dest="val_fraction")
     p.add_argument("--workers", type=int, default=1, help="sequences rendered in parallel (output unchanged)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
@@ -40,7 +42,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     over = {}
-    for k in ("sequences", "frames", "seed", "density", "scenario", "backgrounds", "val_fraction"):
+    for k in ("sequences", "frames", "seed", "density", "scenario", "backgrounds", "val_fraction", "ego_prob"):
         v = getattr(args, k)
         if v is not None:
             over[k] = v

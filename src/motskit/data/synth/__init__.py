@@ -15,6 +15,9 @@ facades and sky (or real frames via `backgrounds`); oncoming, leading, parked an
 traffic, pedestrians crossing and walking along; static occluders (parked truck, pillar,
 wall, tree, pole) with objects scripted to pass fully behind them and come back; scripted
 crossings; tiny/far/mostly hidden objects as the ignore region (class 10, id 10000).
+With `ego_prob` > 0 some sequences are driven instead: the camera moves forward, the road
+is a ground texture warped per frame, parked cars, people and roadside occluders flow
+towards the camera (off by default; static-camera output is unchanged by it).
 Masks are disjoint by construction (painted far to near, the id map is the z-buffer); GT
 ids are class*1000+n, n counted per class in order of first appearance, never reused.
 

@@ -16,6 +16,11 @@ class SynthConfig:
         1.65 m above the road (KITTI's rig), focal length 0.58*width, horizon at
         `horizon` * height; objects stand on the ground plane, so lower = nearer = larger.
         fps: frames per second that speeds (m/s) are converted with (KITTI: 10).
+        ego_prob: probability that a sequence is driven: the camera moves forward at a
+        speed drawn from ego_speed (m/s); the ground, parked cars, standing people and
+        roadside occluders flow towards the camera (the road is a warped ground texture,
+        the skyline stays). Driven sequences have no facades and no scripted passes behind
+        occluders (occlusions come from traffic and roadside objects). 0 = static camera.
     Content
         sequences, frames: how many sequences and frames per sequence.
         density: scales every traffic stream's arrival rate and the parked/standing counts
@@ -71,6 +76,8 @@ class SynthConfig:
     crossings: int = 1
     scenario: str = "default"
     crossing_pairs: int = 3
+    ego_prob: float = 0.0
+    ego_speed: tuple[float, float] = (4.0, 10.0)
     min_height_frac: float = 0.055
     min_visible_frac: float = 1.5e-4
     small_policy: str = "ignore"
@@ -98,6 +105,10 @@ class SynthConfig:
             raise ValueError(f"car_fraction {self.car_fraction} outside [0, 1]")
         if self.density < 0 or self.speed_scale <= 0 or self.fps <= 0:
             raise ValueError("density must be >= 0, speed_scale and fps > 0")
+        if not 0.0 <= self.ego_prob <= 1.0:
+            raise ValueError(f"ego_prob {self.ego_prob} outside [0, 1]")
+        if len(self.ego_speed) != 2 or not 0 < self.ego_speed[0] <= self.ego_speed[1]:
+            raise ValueError(f"ego_speed {self.ego_speed} must be (min, max) m/s with 0 < min <= max")
         if not 0.2 <= self.horizon <= 0.8:
             raise ValueError(f"horizon {self.horizon} outside [0.2, 0.8]")
 

@@ -46,6 +46,8 @@ class SequenceRun:
         self.plan = Planner(cfg, self.rng, self.scenario).plan()
         if cfg.backgrounds:
             bg = tx.load_background(cfg.backgrounds, self.rng, cfg.width, cfg.height)
+        elif self.plan.ego:
+            bg = None  # the renderer warps the ground every frame
         else:
             bg = tx.street_background(self.rng, self.plan.cam, self.plan.road)
         self.renderer = Renderer(self.plan, bg)

@@ -96,10 +96,31 @@ class Occluder:
     Z: float
     w: float
     h: float
-    colour: np.ndarray = None  # pre-rendered sprite
+    colour: np.ndarray = None  # pre-rendered sprite (static camera)
     mask: np.ndarray = None
     x0: int = 0
     y0: int = 0
+    lut: np.ndarray = None
+    sheet: np.ndarray = None
+    seed: int = 0  # moving camera: the shape is redrawn every frame from this seed
+
+
+def occluder_canvas(cam: Camera, occ: Occluder, Z: float, rng):
+    """Label canvas of `occ` seen at depth Z, and its top-left image position."""
+    s = cam.f / Z
+    w, h = occ.w * s, occ.h * s
+    x, yb = cam.foot(occ.X, Z)
+    pad = int(np.ceil(6.5 * w)) + 2 if occ.kind == "pole" else 2
+    x0, y0 = int(np.floor(x - w / 2)) - pad, int(np.floor(yb - h)) - 2
+    canvas = np.zeros((int(np.ceil(h)) + 4, int(np.ceil(w)) + 2 * pad + 1), np.uint8)
+    sh.draw_occluder(canvas, occ.kind, x - w / 2 - x0, yb - h - y0, w, h, rng)
+    return canvas, x0, y0
+
+
+def occluder_colour(occ: Occluder, canvas):
+    col = sh.colourise(canvas, occ.lut, occ.sheet)
+    rows = np.linspace(1.05, 0.85, canvas.shape[0], dtype=np.float32)[:, None, None]
+    return (col * rows).clip(0, 255).astype(np.uint8), canvas > 0
 
 
 # ---- appearance -------------------------------------------------------------------------
@@ -170,6 +191,15 @@ class Planner:
         self.car_w = self.car_frac / 0.6
         self.ped_w = (1.0 - self.car_frac) / 0.4
         self.min_occ_z = 0.0
+        # moving camera: forward speed (m/s) and distance driven by each frame
+        self.ego = 0.0
+        if cfg.ego_prob > 0 and rng.random() < cfg.ego_prob:
+            self.ego = float(rng.uniform(*cfg.ego_speed)) * cfg.speed_scale
+        self.d = self.ego * np.arange(self.T, dtype=np.float64) / self.fps
+
+    def _dz(self, t):
+        """Distance the camera has driven at (fractional, possibly negative) frame t."""
+        return self.ego * t / self.fps
 
     # -- actor construction
     def _new_actor(self, cls, X, Z, tag, params=None, appearance=None, walking=True, view=None):
@@ -191,6 +221,8 @@ class Planner:
         step = np.hypot(np.gradient(np.nan_to_num(X)), np.gradient(np.nan_to_num(Z))) if self.T > 1 else np.zeros(self.T)
         stride_m = 0.75 * params.get("height", 1.7)
         phase = rng.uniform(0, 2 * np.pi) + np.cumsum(step) / stride_m * np.pi
+        if self.ego and tag != "ahead":
+            Z = Z - self.d  # world (ground) positions -> camera-relative depth
         a = Actor(cls, params, X, Z, view, walking, lut, sheet, legs,
                   _gain(rng, self.T, self.cfg.lighting_jitter), tag, phase, hue, pattern)
         if self._visible_somewhere(a):
@@ -248,7 +280,7 @@ class Planner:
         Z = Z0 + vz * tau
         ok = t >= t0
         if lim is not None:
-            ok &= lim(X, Z)
+            ok &= lim(X, Z - self.ego * t / self.fps)  # limits apply to camera-relative depth
         return np.where(ok, X, np.nan), np.where(ok, Z, np.nan)
 
     def plan(self):
@@ -257,8 +289,8 @@ class Planner:
         # oncoming cars (lanes -7, -3.5): from 95 m to the camera, one speed per lane
         for lane in (-7.0, -3.5):
             v = self._speed(CAR, (8, 15))
-            for t0 in self._arrivals(0.045 * self.car_w, -95.0 / v * fps, min_gap=15):
-                X, Z = self._lin(t0, lane + rng.normal(0, 0.2), 95.0, 0.0, -v, 0.05,
+            for t0 in self._arrivals(0.045 * self.car_w, -95.0 / (v + self.ego) * fps, min_gap=15):
+                X, Z = self._lin(t0, lane + rng.normal(0, 0.2), 95.0 + self._dz(t0), 0.0, -v, 0.05,
                                  lambda X, Z: Z > Z_MIN)
                 self._new_actor(CAR, X, Z, "oncoming", walking=False)
         # a car ahead in the ego lane, its distance slowly changing
@@ -268,8 +300,9 @@ class Planner:
                              lambda X, Z: (Z > 6) & (Z < 100))
             self._new_actor(CAR, X, Z, "ahead", walking=False)
         # parked cars (right parking strip) and standing pedestrians
-        n_park = rng.poisson(6.0 * self.cfg.density * self.car_w)
-        for z in np.sort(rng.uniform(6, 80, n_park)):
+        D = float(self.d[-1])  # metres driven during the sequence (0: static camera)
+        n_park = rng.poisson(6.0 * self.cfg.density * self.car_w * (74.0 + D) / 74.0)
+        for z in np.sort(rng.uniform(6, 80 + D, n_park)):
             X = np.full(T, 4.35 + rng.normal(0, 0.1))
             self._new_actor(CAR, X, np.full(T, z), "parked", walking=False,
                             view=np.full(T, REAR if rng.random() < 0.8 else FRONT))
@@ -277,7 +310,7 @@ class Planner:
             side = rng.choice([-1, 1])
             xw = rng.uniform(road.right_edge + 0.5, road.right_edge + road.sidewalk - 0.3) if side > 0 \
                 else rng.uniform(road.left_edge - road.sidewalk + 0.3, road.left_edge - 0.5)
-            z = rng.uniform(6, 45)
+            z = rng.uniform(6, 45 + D)
             X = xw + 0.05 * np.sin(np.arange(T) / rng.uniform(5, 15))
             self._new_actor(PEDESTRIAN, X, np.full(T, z), "standing", walking=False,
                             view=np.full(T, int(rng.choice([SIDE_R, SIDE_L, REAR, FRONT]))))
@@ -296,6 +329,8 @@ class Planner:
             sgn = rng.choice([-1, 1])
             v = self._speed(PEDESTRIAN)
             xs = -sgn * (cam.half_width_m(z) + 1)
+            if self.ego:  # z is the depth half way across
+                z += self._dz(t0 + (cam.half_width_m(z) + 1) / v * fps)
             X, Z = self._lin(t0, xs, z, sgn * v, rng.normal(0, 0.1), 0.15,
                              lambda X, Z: (np.abs(X) < cam.half_width_m(np.maximum(Z, 1)) + 2) & (Z > Z_MIN))
             self._new_actor(PEDESTRIAN, X, Z, "ped_crossing")
@@ -307,7 +342,7 @@ class Planner:
                     else rng.uniform(road.left_edge - road.sidewalk + 0.4, road.left_edge - 0.4)
                 away = rng.random() < 0.5
                 v = self._speed(PEDESTRIAN)
-                z0 = Z_MIN + 0.5 if away else 60.0
+                z0 = (Z_MIN + 0.5 if away else 60.0) if not self.ego else 60.0 + self._dz(t0)
                 X, Z = self._lin(t0, xw, z0, 0.0, v if away else -v, 0.15,
                                  lambda X, Z: (Z > Z_MIN) & (Z < 62))
                 self._new_actor(PEDESTRIAN, X, Z, "ped_sidewalk")
@@ -318,7 +353,10 @@ class Planner:
             # occluders stand behind the look-alike pairs, never hiding them
             zs = [self.actors[k].Z for e in self.events for k in e["actors"]]
             self.min_occ_z = max((float(np.nanmax(z)) for z in zs), default=0.0) + 2.0
-        self._plan_occluders()
+        if self.ego:
+            self._plan_ego_occluders()
+        else:
+            self._plan_occluders()
         for _ in range(self.cfg.crossings):
             self._plan_crossing(lookalike=False)
         if len(self.actors) > 60000:
@@ -384,14 +422,14 @@ class Planner:
                 self._plan_pass_behind(occ)
 
     def _render_occluder(self, occ: Occluder):
-        rng, cam = self.rng, self.cam
-        s = cam.f / occ.Z
-        w, h = occ.w * s, occ.h * s
-        x, yb = cam.foot(occ.X, occ.Z)
-        pad = int(np.ceil(6.5 * w)) + 2 if occ.kind == "pole" else 2
-        x0, y0 = int(np.floor(x - w / 2)) - pad, int(np.floor(yb - h)) - 2
-        canvas = np.zeros((int(np.ceil(h)) + 4, int(np.ceil(w)) + 2 * pad + 1), np.uint8)
-        sh.draw_occluder(canvas, occ.kind, x - w / 2 - x0, yb - h - y0, w, h, rng)
+        """Static camera: draw the occluder once (shape first, then its look)."""
+        canvas, x0, y0 = occluder_canvas(self.cam, occ, occ.Z, self.rng)
+        self._occluder_look(occ)
+        occ.colour, occ.mask = occluder_colour(occ, canvas)
+        occ.x0, occ.y0 = x0, y0
+
+    def _occluder_look(self, occ: Occluder):
+        rng = self.rng
         lut = np.zeros((sh.N_LABELS, 3), np.float32)
         if occ.kind == "tree":
             pal = np.stack([tx.hsv_bgr(rng.uniform(80, 140), rng.uniform(0.4, 0.8), rng.uniform(0.25, 0.5)),
@@ -417,11 +455,32 @@ class Planner:
         lut[sh.TAIL] = (30, 30, 180)
         lut[sh.DARK] = (30, 30, 32)
         lut[sh.HEADLIGHT] = (200, 230, 240)
-        col = sh.colourise(canvas, lut, sheet)
-        rows = np.linspace(1.05, 0.85, canvas.shape[0], dtype=np.float32)[:, None, None]
-        occ.colour = (col * rows).clip(0, 255).astype(np.uint8)
-        occ.mask = canvas > 0
-        occ.x0, occ.y0 = x0, y0
+        occ.lut, occ.sheet = lut, sheet
+
+    def _plan_ego_occluders(self):
+        """Moving camera: roadside occluders fixed to the ground, met along the way (they
+        approach and leave the view; no scripted passes)."""
+        rng, cam = self.rng, self.cam
+        D = float(self.d[-1])
+        n = int(rng.binomial(self.cfg.max_occluders + int(D // 40), self.cfg.occluder_prob))
+        for _ in range(n):
+            kind = str(rng.choice(["tree", "pole", "truck", "truck_side", "pillar", "wall"]))
+            road = self.road
+            if kind in ("truck", "truck_side"):
+                X = road.right_edge - 1.0 - rng.uniform(0, 0.5)
+            else:
+                side = 1 if rng.random() < 0.6 else -1
+                X = rng.uniform(road.right_edge + 0.4, road.right_edge + road.sidewalk - 0.4) if side > 0 \
+                    else rng.uniform(road.left_edge - road.sidewalk + 0.4, road.left_edge - 0.4)
+            z_w = rng.uniform(8, 40 + D)
+            (w0, w1), (h0, h1) = sh.OCCLUDER_DIMS[kind]
+            occ = Occluder(kind, float(X), float(z_w), float(rng.uniform(w0, w1)), float(rng.uniform(h0, h1)))
+            if kind == "truck_side":
+                occ.kind = kind = "truck"  # parked along the road: seen from behind
+                occ.w = float(rng.uniform(*sh.OCCLUDER_DIMS["truck"][0]))
+            occ.seed = int(rng.integers(2**31))
+            self._occluder_look(occ)
+            self.occluders.append(occ)
 
     def _plan_pass_behind(self, occ: Occluder):
         """An actor walking/driving laterally behind `occ`: visible, fully hidden for a few
@@ -523,7 +582,8 @@ class Planner:
             if kind == "bounce":
                 view = np.full(T, SIDE_R if d > 0 else SIDE_L, np.int8)
                 view[t > t_c] = SIDE_L if d > 0 else SIDE_R
-            a = self._new_actor(c, X, np.where(np.isfinite(X), z, np.nan), "lookalike" if lookalike else "crossing",
+            a = self._new_actor(c, X, np.where(np.isfinite(X), z + self._dz(t_c), np.nan),
+                                "lookalike" if lookalike else "crossing",
                                 params=p, appearance=app, view=view)
             out.append(len(self.actors) - 1 if a is not None else None)
         if None not in out:
@@ -561,6 +621,20 @@ class Renderer:
             yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
             r2 = ((xx - W / 2) / (W / 2)) ** 2 + ((yy - H / 2) / (H / 2)) ** 2 * 0.3
             self.vignette = (1.0 - 0.12 * r2).clip(0.75, 1)[..., None]
+        self.ground = None
+        if self.bg is None:  # moving camera: sky layer + ground warped per frame
+            self.bg, low = tx.sky_layer(rng, self.cam)
+            self.maps = tx.ground_maps(rng, plan.road)
+            y0 = int(np.floor(self.cam.horizon_y + 0.5)) + 1
+            ys = np.arange(y0, H, dtype=np.float64)
+            Z = self.cam.f * self.cam.cam_h / np.maximum(ys - self.cam.horizon_y, 0.5)
+            dZ = Z ** 2 / (self.cam.f * self.cam.cam_h)  # metres of road per pixel row
+            res = np.array([r for r, _ in self.maps])
+            levels = np.array([int(np.argmax(4 * res >= dz)) if (4 * res >= dz).any() else len(res) - 1
+                               for dz in dZ])
+            haze = (1.0 - np.exp(-Z / 120.0)).clip(0, 0.6).astype(np.float32)[:, None, None]
+            gain = np.ones((len(ys), W, 1), np.float32) if self.vignette is None else self.vignette[y0:]
+            self.ground = (y0, levels, (1 - haze) * gain, (low * haze * gain).astype(np.float32))
         if self.vignette is not None:
             self.bg = (self.bg.astype(np.float32) * self.vignette).clip(0, 255).astype(np.uint8)
 
@@ -673,6 +747,10 @@ class Renderer:
         """-> (image BGR uint8, z-buffer uint16 of actor index + 1, projected heights)."""
         img = self.bg.copy()
         H, W = img.shape[:2]
+        if self.ground is not None:
+            y0, levels, mul, add = self.ground
+            g = tx.ground_view(self.maps, self.cam, float(self.p.d[t]), (y0, H), levels)
+            img[y0:] = (g * mul + add).clip(0, 255).astype(np.uint8)
         idm = np.zeros((H, W), np.uint16)
         items = []
         heights = np.zeros(len(self.p.actors) + 1, np.float32)
@@ -684,12 +762,19 @@ class Renderer:
             items.append((a.Z[t], 0, k, box))
             self._shadow(img, a, box)
         for j, o in enumerate(self.p.occluders):
-            items.append((o.Z, 1, j, None))
+            z = o.Z - self.p.d[t] if self.p.ego else o.Z
+            if z > Z_MIN + 0.5:
+                items.append((z, 1, j, None))
         items.sort(key=lambda it: (-it[0], it[1], it[2]))
         for z, is_occ, k, box in items:
             if is_occ:
                 o = self.p.occluders[k]
-                self._paste(img, idm, o.x0, o.y0, o.colour, o.mask, 0)
+                if self.p.ego:
+                    canvas, x0, y0 = occluder_canvas(self.cam, o, z, np.random.default_rng(o.seed))
+                    col, m = occluder_colour(o, canvas)
+                    self._paste(img, idm, x0, y0, col, m, 0)
+                else:
+                    self._paste(img, idm, o.x0, o.y0, o.colour, o.mask, 0)
             else:
                 x0, y0, col, m = self.sprite(self.p.actors[k], t, box)
                 self._paste(img, idm, x0, y0, col, m, k + 1)

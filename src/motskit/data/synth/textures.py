@@ -176,14 +176,31 @@ def street_background(rng, cam, road) -> np.ndarray:
     g = yy > yh + 0.5
     Z = np.where(g, f * cam.cam_h / np.maximum(yy - yh, 0.5), 1e6)
     X = (xx - cx) * Z / f
+    gcol = ground_colour(rng, X, Z, road)
+    # distance haze
+    haze = (1.0 - np.exp(-Z / 120.0)).clip(0, 0.6)[..., None]
+    gcol = gcol * (1 - haze) + low * haze
+    img = np.where(g[..., None] & ~bmask[..., None], gcol, img)
+    # far trees on the verges (background clutter beyond the sidewalks)
+    for _ in range(int(rng.integers(3, 9))):
+        z = rng.uniform(35, 110)
+        xw = rng.choice([-1, 1]) * rng.uniform(road.right_edge + road.sidewalk + 1.5, road.facade_x - 2)
+        _far_tree(img, rng, cam, xw, z)
+    return img.clip(0, 255).astype(np.uint8)
+
+
+def ground_colour(rng, X, Z, road, patch_cells: int = 40) -> np.ndarray:
+    """Colours (float32 BGR) of ground points (X, Z) in metres: asphalt with patches, lane
+    marks, kerbs, tiled sidewalks, verge, zebra crossing and cross street at
+    road.crossing_z. Noise is drawn at the resolution of the X grid."""
     asphalt = hsv_bgr(rng.uniform(0, 360), rng.uniform(0, 0.08), rng.uniform(0.3, 0.45))
     pave = hsv_bgr(rng.uniform(0, 60), rng.uniform(0.05, 0.2), rng.uniform(0.55, 0.75))
     verge_green = rng.random() < 0.6
     verge = hsv_bgr(rng.uniform(70, 120), rng.uniform(0.3, 0.6), rng.uniform(0.25, 0.5)) if verge_green \
         else hsv_bgr(rng.uniform(20, 50), rng.uniform(0.1, 0.3), rng.uniform(0.4, 0.6))
-    n_fine = rng.normal(0, 1, (H, W)).astype(np.float32)
-    n_low = smooth_noise(rng, H, W, 25)
-    gcol = np.empty((H, W, 3), np.float32)
+    n_fine = rng.normal(0, 1, X.shape).astype(np.float32)
+    n_low = smooth_noise(rng, *X.shape, 25)
+    gcol = np.empty(X.shape + (3,), np.float32)
     road_m = (X > road.left_edge) & (X < road.right_edge)
     side_m = ((X <= road.left_edge) & (X > road.left_edge - road.sidewalk)) | \
              ((X >= road.right_edge) & (X < road.right_edge + road.sidewalk))
@@ -193,7 +210,7 @@ def street_background(rng, cam, road) -> np.ndarray:
     pave_tex = np.where((tiles & (Z < 30))[..., None], pave_tex * 0.8, pave_tex)
     gcol = np.where(side_m[..., None], pave_tex, gcol)
     road_tex = asphalt * (0.85 + 0.3 * n_low[..., None]) + 6 * n_fine[..., None]
-    patches = smooth_noise(rng, H, W, 40) > 0.75
+    patches = smooth_noise(rng, *X.shape, patch_cells) > 0.75
     road_tex = np.where(patches[..., None], road_tex * 0.93, road_tex)
     gcol = np.where(road_m[..., None], road_tex, gcol)
     # kerbs
@@ -205,7 +222,7 @@ def street_background(rng, cam, road) -> np.ndarray:
     lw = 0.07
     dash_phase = rng.uniform(0, 9)
     dash = ((Z + dash_phase) % 9.0) < 3.0
-    marks = np.zeros((H, W), bool)
+    marks = np.zeros(X.shape, bool)
     for xl in road.dashed:
         marks |= (np.abs(X - xl) < lw) & dash
     for xl in (road.left_edge + 0.3, road.right_edge - 0.3):
@@ -221,16 +238,7 @@ def street_background(rng, cam, road) -> np.ndarray:
         # the cross street (plain asphalt across the verge/sidewalk)
         cross = (Z > zc - 1.0) & (Z < zc + 6.0) & ~road_m
         gcol = np.where(cross[..., None], road_tex, gcol)
-    # distance haze
-    haze = (1.0 - np.exp(-Z / 120.0)).clip(0, 0.6)[..., None]
-    gcol = gcol * (1 - haze) + low * haze
-    img = np.where(g[..., None] & ~bmask[..., None], gcol, img)
-    # far trees on the verges (background clutter beyond the sidewalks)
-    for _ in range(int(rng.integers(3, 9))):
-        z = rng.uniform(35, 110)
-        xw = rng.choice([-1, 1]) * rng.uniform(road.right_edge + road.sidewalk + 1.5, road.facade_x - 2)
-        _far_tree(img, rng, cam, xw, z)
-    return img.clip(0, 255).astype(np.uint8)
+    return gcol
 
 
 def _far_tree(img, rng, cam, xw, z):
@@ -247,3 +255,77 @@ def _far_tree(img, rng, cam, xw, z):
         c = (int(x + rng.normal(0, 0.3) * r), int(yb - h_trunk - r * rng.uniform(0.6, 1.2)))
         cv2.ellipse(img, c, (max(1, int(r * rng.uniform(0.6, 1.0))), max(1, int(r * rng.uniform(0.5, 0.9)))),
                     0, 0, 360, (green * rng.uniform(0.8, 1.2)).tolist(), -1)
+
+
+# ---- moving camera (ego motion): ground texture maps warped per frame --------------------
+
+GROUND_RES = 0.08  # metres per texel of the finest ground map
+GROUND_LEN = 108.0  # Z period of the ground maps (a multiple of the 9 m dash period)
+GROUND_HALF = 48.0  # X range +-48 m (a multiple of the 1.2 m tile period)
+
+
+def ground_maps(rng, road) -> list[tuple[float, np.ndarray]]:
+    """Top-down ground texture (rows = Z from 0, columns = X from -GROUND_HALF), periodic
+    in both directions, as a mip pyramid [(metres per texel, BGR uint8 map), ...]."""
+    nz, nx = int(round(GROUND_LEN / GROUND_RES)), int(round(2 * GROUND_HALF / GROUND_RES))
+    zz, xx = np.mgrid[0:nz, 0:nx].astype(np.float32)
+    Z = (zz + 0.5) * GROUND_RES
+    X = (xx + 0.5) * GROUND_RES - GROUND_HALF
+    base = ground_colour(rng, X, Z, road, patch_cells=60).clip(0, 255).astype(np.uint8)
+    out = [(GROUND_RES, base)]
+    for k in (4, 16):
+        small = cv2.resize(base, (nx // k, nz // k), interpolation=cv2.INTER_AREA)
+        out.append((GROUND_RES * k, small))
+    return out
+
+
+def sky_layer(rng, cam) -> tuple[np.ndarray, np.ndarray]:
+    """Sky gradient with clouds and a distant skyline (static under forward motion), and
+    the haze colour of the horizon."""
+    W, H = cam.width, cam.height
+    yh = cam.horizon_y
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    top = hsv_bgr(rng.uniform(195, 225), rng.uniform(0.2, 0.6), rng.uniform(0.7, 0.95))
+    low = hsv_bgr(rng.uniform(190, 230), rng.uniform(0.0, 0.2), rng.uniform(0.8, 1.0))
+    a = (yy / max(yh, 1)).clip(0, 1)[..., None]
+    img = top * (1 - a) + low * a
+    clouds = smooth_noise(rng, H, W, 9)
+    img += (clouds[..., None] > 0.6) * (clouds[..., None] - 0.6) * 200
+    z = 250.0
+    x = 0.0
+    while x < W:
+        bw = rng.uniform(0.02, 0.08) * W
+        if rng.random() < 0.75:
+            hb = rng.uniform(3, 20) * cam.f / z
+            col = hsv_bgr(rng.uniform(15, 45) if rng.random() < 0.6 else rng.uniform(0, 360),
+                          rng.uniform(0.03, 0.2), rng.uniform(0.35, 0.65))
+            col = col * 0.45 + low * 0.55
+            cv2.rectangle(img, (int(x), int(yh - hb)), (int(x + bw), int(yh + 2)), col.tolist(), -1)
+        x += bw
+    return img.clip(0, 255).astype(np.uint8), low
+
+
+def ground_view(maps, cam, d: float, rows: tuple[int, int], levels: np.ndarray) -> np.ndarray:
+    """The ground seen by a camera `d` metres further along the road, for image rows
+    [rows[0], rows[1]) below the horizon (levels: mip level per row)."""
+    W = cam.width
+    G = np.array([[cam.cam_h, 0, -cam.cx * cam.cam_h],
+                  [0, 0, cam.f * cam.cam_h],
+                  [0, 1, -cam.horizon_y]], np.float64)  # image (x, y, 1) -> ground (X, Z, 1)
+    out = np.empty((rows[1] - rows[0], W, 3), np.uint8)
+    y = rows[0]
+    while y < rows[1]:
+        k = levels[y - rows[0]]
+        y1 = y
+        while y1 < rows[1] and levels[y1 - rows[0]] == k:
+            y1 += 1
+        res, tex = maps[k]
+        A = np.array([[1 / res, 0, GROUND_HALF / res - 0.5],
+                      [0, 1 / res, (d % GROUND_LEN) / res - 0.5],
+                      [0, 0, 1]], np.float64)
+        Tm = np.array([[1, 0, 0], [0, 1, y], [0, 0, 1]], np.float64)
+        M = A @ G @ Tm
+        out[y - rows[0]:y1 - rows[0]] = cv2.warpPerspective(
+            tex, M, (W, y1 - y), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_WRAP)
+        y = y1
+    return out
