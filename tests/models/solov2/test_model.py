@@ -177,3 +177,19 @@ def test_predict_cuda_matches_cpu():
     np.testing.assert_array_equal(cpu.classes, gpu.classes)
     np.testing.assert_allclose(cpu.scores, gpu.scores, rtol=1e-3, atol=1e-4)
     assert math.isclose((cpu.get_bitmaps() != gpu.get_bitmaps()).mean(), 0, abs_tol=1e-3)
+
+
+def test_predict_real_kitti_frames(real_data):
+    """Real KITTI frames (1242x375 and 1224x370): masks come back at each frame's own size."""
+    import cv2
+
+    frames = [cv2.imread(str(real_data / "kitti_frames" / s / f)) for s, f in
+              (("0001", "000010.png"), ("0016", "000002.png"))]
+    m = _hot_model()
+    m.config.test_scale = (768, 448)
+    m.config.max_per_img = 5
+    batch, metas = m.preprocess(frames)
+    assert [mt["img_shape"] for mt in metas] == [(232, 768), (232, 768)]
+    dets = m.predict(frames)
+    assert [(d.height, d.width) for d in dets] == [(375, 1242), (370, 1224)]
+    assert all(d.get_bitmaps().shape[1:] == (d.height, d.width) for d in dets)
