@@ -106,6 +106,11 @@ def test_published_key_names_and_shapes_r50():
     assert tuple(sd["mask_head.mask_feature_head.conv_pred.conv.weight"].shape) == (256, 128, 1, 1)
     assert "mask_head.kernel_convs.3.gn.bias" in sd and "mask_head.kernel_convs.0.conv.bias" not in sd
     assert "backbone.layer4.2.conv3.weight" in sd and "neck.fpn_convs.3.conv.bias" in sd
+    # the standard variant is recognised from its towers (4 x 512): standard ranges and scale
+    c = convert_state(sd, "mmdet").config
+    assert (c.backbone, c.tower_convs, c.tower_width, c.kernel_channels) == ("resnet50", 4, 512, 256)
+    assert c.scale_ranges[0] == (1, 96) and c.test_scale == (1333, 800)
+    assert c.label_map == {0: 2, 2: 1, 5: 1, 7: 1}
 
 
 @pytest.mark.parametrize("fmt", ["mmdet", "solo", "adelaidet"])
