@@ -148,7 +148,7 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(REPO / "src"))
     from motskit.runinfo import write_run_record
 
-    write_run_record(out, config=vars(args), seed=args.seed, name="eval_speed_run.json")
+    write_run_record(out, config=vars(args), seed=args.seed, name="eval_speed.run.json")
     if tmp is not None:
         tmp.cleanup()
     print(f"eval seconds: motskit {m_best['wall']:.2f} trackeval {t_best['wall']:.2f}")
