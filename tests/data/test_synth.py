@@ -318,22 +318,21 @@ def test_real_frames_as_backgrounds(real_data, tmp_path):
 
 
 def test_moving_camera_sequences(tmp_path):
-    """ego_prob=1: valid GT, and the road flows past (ground pixels change between frames)
-    while under a static camera they change only by exposure flicker and moving shadows."""
-    common = dict(width=240, height=80, frames=12, sequences=1, seed=4, noise_sigma=0, blur_sigma=0)
-    generate(tmp_path / "e", SynthConfig(ego_prob=1.0, **common), progress=False)
-    generate(tmp_path / "s", SynthConfig(ego_prob=0.0, **common), progress=False)
-    diffs = {}
-    for k in ("e", "s"):
-        lay = KittiMOTSLayout(tmp_path / k)
-        seq = read_txt(tmp_path / k / "instances_txt" / "0000.txt", num_frames=12, validate=True)
-        assert sum(len(d) for d in seq.frames.values()) > 10
-        a, b = lay.read_image("0000", 0).astype(int), lay.read_image("0000", 6).astype(int)
-        ia = cv2.imread(str(tmp_path / k / "instances" / "0000" / "000000.png"), cv2.IMREAD_UNCHANGED)
-        ib = cv2.imread(str(tmp_path / k / "instances" / "0000" / "000006.png"), cv2.IMREAD_UNCHANGED)
-        free = (ia == 0) & (ib == 0)
-        free[: int(0.5 * 80)] = False  # the ground only
-        diffs[k] = np.abs(a - b).sum(axis=2)[free].mean()
-    assert diffs["e"] > 3 * diffs["s"] and diffs["s"] < 10, diffs  # static: flicker and moving shadows only
-    rec = json.loads((tmp_path / "e" / "run.json").read_text())
+    """ego_prob=1: valid GT with objects, and in an empty scene the road flows past
+    (ground pixels change between frames) while under a static camera they change only by
+    the exposure flicker."""
+    generate(tmp_path / "g", SynthConfig(width=240, height=80, frames=12, sequences=1, seed=4, ego_prob=1.0),
+             progress=False)
+    seq = read_txt(tmp_path / "g" / "instances_txt" / "0000.txt", num_frames=12, validate=True)
+    assert sum(len(d) for d in seq.frames.values()) > 10
+    rec = json.loads((tmp_path / "g" / "run.json").read_text())
     assert rec["config"]["ego_prob"] == 1.0
+    empty = dict(width=240, height=80, frames=8, sequences=1, seed=4, noise_sigma=0, blur_sigma=0, density=0.0,
+                 crossings=0, occluder_prob=0.0)
+    diffs = {}
+    for k, ego in (("e", 1.0), ("s", 0.0)):
+        generate(tmp_path / k, SynthConfig(ego_prob=ego, **empty), progress=False)
+        lay = KittiMOTSLayout(tmp_path / k)
+        a, b = lay.read_image("0000", 0).astype(int), lay.read_image("0000", 6).astype(int)
+        diffs[k] = np.abs(a - b).sum(axis=2)[40:].mean()  # the ground rows
+    assert diffs["e"] > 15 and diffs["s"] < 8, diffs

@@ -154,7 +154,10 @@ def _appearance(rng, cls: int, avoid_hue: float | None = None, avoid_pattern: st
         sheet, pattern = tx.pattern_sheet(rng, 32, 20, pal, pattern)
         legs_pal = np.stack([tx.hsv_bgr(rng.uniform(0, 360), rng.uniform(0, 0.6), rng.uniform(0.1, 0.6)),
                              pal[1], pal[2]])
-        legs, _ = tx.pattern_sheet(rng, 32, 12, legs_pal, None, plain_prob=0.7)
+        # trousers/skirts: patterns that vary with height only, so legs swinging across the
+        # sheet keep their colours
+        legs_pattern = "solid" if rng.random() < 0.7 else str(rng.choice(["hstripes", "gradient", "twotone"]))
+        legs, _ = tx.pattern_sheet(rng, 32, 12, legs_pal, legs_pattern)
         lut[sh.LEGS] = legs_pal[0]
     return lut.clip(0, 255), sheet, legs, hue, pattern
 
