@@ -13,23 +13,29 @@ import motskit.cli as cli_pkg
 from motskit.data.errors import MOTSFormatError
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_modules() -> list[str]:
+    return sorted(m.name for m in pkgutil.iter_modules(cli_pkg.__path__)
+                  if m.name != "main" and not m.name.startswith("_"))
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """All subcommands, or only the module `only` (so `motskit eval` does not import torch)."""
     parser = argparse.ArgumentParser(
         prog="motskit", description="Multi-object tracking and segmentation (KITTI MOTS)."
     )
     parser.add_argument("--version", action="version", version=f"motskit {motskit.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for info in sorted(pkgutil.iter_modules(cli_pkg.__path__), key=lambda m: m.name):
-        if info.name in ("main",) or info.name.startswith("_"):
-            continue
-        mod = importlib.import_module(f"motskit.cli.{info.name}")
+    for name in [only] if only else _command_modules():
+        mod = importlib.import_module(f"motskit.cli.{name}")
         if hasattr(mod, "register"):
             mod.register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    first = argv[0].replace("-", "_") if argv and not argv[0].startswith("-") else None
+    parser = build_parser(first if first in _command_modules() else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
