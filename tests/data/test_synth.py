@@ -154,6 +154,9 @@ def test_occlusion_then_return(data, gt):
             a, b = e["hidden_frames"]
             if min(tr) < a and max(tr) > b and not any(a <= t <= b for t in tr):
                 returns += 1
+                ga, gb = e["observed_gap"]  # the recorded gap matches the GT
+                assert ga <= a and gb >= b and ga - 1 in tr and gb + 1 in tr
+                assert not any(ga <= t <= gb for t in tr)
     assert n_events >= 2
     assert returns >= 1 and returns >= 0.6 * n_events
 
@@ -333,6 +336,7 @@ def test_moving_camera_sequences(tmp_path):
     for k, ego in (("e", 1.0), ("s", 0.0)):
         generate(tmp_path / k, SynthConfig(ego_prob=ego, **empty), progress=False)
         lay = KittiMOTSLayout(tmp_path / k)
-        a, b = lay.read_image("0000", 0).astype(int), lay.read_image("0000", 6).astype(int)
-        diffs[k] = np.abs(a - b).sum(axis=2)[40:].mean()  # the ground rows
-    assert diffs["e"] > 15 and diffs["s"] < 8, diffs
+        a, b = (lay.read_image("0000", t)[40:].astype(float) for t in (0, 6))  # the ground rows
+        b *= a.mean() / b.mean()  # undo the global exposure flicker
+        diffs[k] = np.abs(a - b).sum(axis=2).mean()
+    assert diffs["e"] > 10 and diffs["s"] < 3, diffs

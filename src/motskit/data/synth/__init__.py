@@ -28,9 +28,12 @@ meeting and turning back ("bounce"); geometry alone cannot tell the two outcomes
 
 events.json lists per sequence the scripted events with their GT ids (null when never
 annotated):
-    {"type": "occlusion", "id": 2004, "occluder": "truck", "frame": 17.1, "hidden_frames": [11, 23]}
+    {"type": "occlusion", "id": 2004, "occluder": "truck", "frame": 17.1, "hidden_frames": [11, 23],
+     "observed_gap": [10, 24]}
     {"type": "crossing", "kind": "pass"|"bounce", "lookalike": true, "ids": [2001, 2002], "frame": 20.6}
-`frame` is the (fractional) frame of full overlap / of the occluder centre.
+`frame` is the (fractional) frame of full overlap / of the occluder centre; hidden_frames
+the planned fully hidden span; observed_gap the frames the id is really absent around
+`frame` in the GT (null when it is not absent then, e.g. seen between other objects).
 """
 
 from motskit.data.synth.config import SCENARIOS, SynthConfig

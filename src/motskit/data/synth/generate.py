@@ -67,7 +67,10 @@ class SequenceRun:
         for e in self.plan.events:
             e = dict(e)
             if "actor" in e:
-                e["id"] = self.annot.gt_ids.get(e.pop("actor"))
+                k = e.pop("actor")
+                e["id"] = self.annot.gt_ids.get(k)
+                if e["type"] == "occlusion":
+                    e["observed_gap"] = _gap_around(self.annot.seen.get(k, []), e["frame"])
             if "actors" in e:
                 e["ids"] = [self.annot.gt_ids.get(a) for a in e.pop("actors")]
             out.append(e)
@@ -84,6 +87,15 @@ def png_params(cfg: SynthConfig) -> list[int]:
     the default filter strategy (standard PNG either way)."""
     return [cv2.IMWRITE_PNG_COMPRESSION, int(cfg.png_compression), cv2.IMWRITE_PNG_STRATEGY,
             cv2.IMWRITE_PNG_STRATEGY_RLE]
+
+
+def _gap_around(frames: list[int], t: float):
+    """[first, last] absent frame of the gap in `frames` that contains t (annotated right
+    before and after it), or None."""
+    for a, b in zip(frames, frames[1:]):
+        if b - a > 1 and a < t < b:
+            return [a + 1, b - 1]
+    return None
 
 
 def _write_sequence(root: Path, cfg: SynthConfig, index: int, name: str, pbar=None) -> dict:

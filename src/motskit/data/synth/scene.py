@@ -804,6 +804,8 @@ class Annotator:
         self.drop_small = cfg.small_policy == "drop"
         self.gt_ids: dict[int, int] = {}  # actor index -> GT id
         self.next_n = {CAR: 1, PEDESTRIAN: 1}
+        self.seen: dict[int, list[int]] = {}  # actor index -> frames where it is annotated
+        self.t = 0
 
     def __call__(self, idm: np.ndarray, heights: np.ndarray):
         n = len(self.p.actors)
@@ -825,6 +827,8 @@ class Annotator:
                 self.next_n[a.cls] += 1
                 self.gt_ids[k - 1] = gid
             lut[k] = gid
+            self.seen.setdefault(k - 1, []).append(self.t)
+        self.t += 1
         final = np.take(lut, idm)
         vals = np.unique(lut[present])
         vals = vals[vals != 0]
