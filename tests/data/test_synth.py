@@ -286,6 +286,14 @@ def test_config_yaml_and_errors(tmp_path):
         load(SynthConfig, y)
     with pytest.raises(ValueError, match="scenario"):
         SynthConfig(scenario="nope")
+    # splits: the last sequences are val, one train sequence kept unless val_fraction is 1
+    assert SynthConfig(sequences=4).val_sequences() == [3]
+    assert SynthConfig(sequences=8, val_fraction=0.5).val_sequences() == [4, 5, 6, 7]
+    assert SynthConfig(sequences=2, val_fraction=0.9).val_sequences() == [1]
+    assert SynthConfig(sequences=1, val_fraction=1.0).val_sequences() == [0]
+    assert SynthConfig(sequences=1).val_sequences() == []
+    assert SynthConfig(sequences=3, scenario="mixed").scenario_of(2) == "crossing"
+    assert SynthConfig(sequences=3, scenario="mixed").scenario_of(0) == "default"
 
 
 def test_cli(tmp_path, capsys):

@@ -113,13 +113,15 @@ class SynthConfig:
             raise ValueError(f"horizon {self.horizon} outside [0.2, 0.8]")
 
     def val_sequences(self) -> list[int]:
-        """Indices of the validation sequences: the last round(val_fraction * n), at least
-        one when val_fraction > 0 and there are two or more sequences."""
+        """Indices of the validation sequences: the last round(val_fraction * n); at least
+        one when val_fraction > 0 and n >= 2, and at least one train sequence left unless
+        val_fraction is 1 (then all are val)."""
         n = self.sequences
         k = int(round(self.val_fraction * n))
         if self.val_fraction > 0 and n >= 2:
             k = max(k, 1)
-        k = min(k, n - 1) if n >= 2 else 0
+        if self.val_fraction < 1:
+            k = min(k, n - 1)
         return list(range(n - k, n))
 
     def scenario_of(self, seq_index: int) -> str:
