@@ -3,7 +3,8 @@
 writing, next to a reference in the same run: writing the same frames' PNGs alone (the I/O
 floor any generator pays). Prints a table and writes JSON.
 
-    python benchmarks/synth_speed.py [--frames 100] [--size 1242x375] [--json out.json]
+    python benchmarks/synth_speed.py [--frames 100] [--size 1242x375] [--json FILE]
+    (default JSON: benchmarks/results/synth_speed.json)
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=100)
     ap.add_argument("--size", default="1242x375")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--json", default="benchmarks/synth_speed.json")
+    ap.add_argument("--json", default=str(Path(__file__).resolve().parent / "results" / "synth_speed.json"))
     args = ap.parse_args()
     w, h = (int(v) for v in args.size.split("x"))
     cfg = SynthConfig(width=w, height=h, frames=args.frames, sequences=1, seed=args.seed)

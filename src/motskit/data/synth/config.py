@@ -59,6 +59,7 @@ class SynthConfig:
     Output
         val_fraction: share of sequences (the last ones) listed in val.seqmap.
         seed: everything is drawn from numpy generators seeded by (seed, sequence index).
+        png_compression: zlib level of the PNGs (1: fast; files are standard PNG).
     """
 
     width: int = 1242
