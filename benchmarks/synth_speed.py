@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -68,8 +69,8 @@ def main() -> None:
     rows = [
         ("plan + background", t_plan),
         ("render", t_render),
-        ("annotate (z-buffer -> masks)", t_annot),
-        ("RLE encode + txt lines", t_rle),
+        ("annotate (z-buffer -> ids, RLEs)", t_annot),
+        ("txt lines", t_rle),
         ("PNG writing (reference: I/O floor)", t_write),
         ("generate() end to end", t_full),
     ]
@@ -80,7 +81,10 @@ def main() -> None:
     fps = n / t_full
     print(f"frames/s end to end: {fps:.1f}  (generation without PNG writing: "
           f"{n / (t_plan + t_render + t_annot + t_rle):.1f} frames/s)")
-    out = {"size": [w, h], "frames": n, "masks": n_masks, "seconds": dict(rows), "frames_per_s": fps}
+    load = os.getloadavg()[0]
+    print(f"machine load average (1 min): {load:.1f} on {os.cpu_count()} CPUs")
+    out = {"size": [w, h], "frames": n, "masks": n_masks, "seconds": dict(rows), "frames_per_s": fps,
+           "load_average_1min": load, "cpus": os.cpu_count()}
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(out, indent=2))
 
