@@ -9,6 +9,9 @@ standing on the sidewalks) are planned for the whole sequence up front, plus scr
 events: objects that pass fully behind a static occluder and come back, objects that
 cross each other, and (scenario "crossing") look-alike pairs that pass or bounce.
 
+With a moving camera (SynthConfig.ego_prob) positions are planned on the ground and
+shifted by the distance driven; the road is a ground texture warped per frame.
+
 Rendering paints far to near (background, shadows, then actors and occluders sorted by
 depth); the instance map is the z-buffer, so masks are disjoint by construction.
 """
@@ -219,7 +222,6 @@ class Planner:
             view = np.where(lateral, np.where(vx >= 0, SIDE_R, SIDE_L), np.where(vz > 0, REAR, FRONT))
             still = (np.abs(vx) < 1e-6) & (np.abs(vz) < 1e-6)
             view = np.where(still, REAR if rng.random() < 0.5 else FRONT, view)
-            # hold the side view through a reversal instead of flashing an end view
         view = np.asarray(view, np.int8)
         step = np.hypot(np.gradient(np.nan_to_num(X)), np.gradient(np.nan_to_num(Z))) if self.T > 1 else np.zeros(self.T)
         stride_m = 0.75 * params.get("height", 1.7)
