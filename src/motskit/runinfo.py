@@ -10,17 +10,22 @@ from pathlib import Path
 
 
 def versions() -> dict:
-    import numpy
+    """Installed versions, read from package metadata (importing torch just to ask costs seconds)."""
+    from importlib import metadata
 
     import motskit
 
-    out = {"motskit": motskit.__version__, "python": platform.python_version(), "numpy": numpy.__version__}
-    for mod in ("torch", "torchvision", "scipy", "pycocotools", "cv2"):
+    out = {"motskit": motskit.__version__, "python": platform.python_version()}
+    for dist in ("numpy", "torch", "torchvision", "scipy", "pycocotools", "opencv-python-headless",
+                 "onnxruntime", "trackeval"):
         try:
-            m = __import__(mod)
-            out[mod] = getattr(m, "__version__", "?")
-        except ImportError:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
             pass
+    if "torch" in sys.modules:
+        import torch
+
+        out["cuda"] = torch.version.cuda if torch.cuda.is_available() else None
     return out
 
 
