@@ -9,11 +9,11 @@ embedder:
   points: {n_fg: 128, n_env: 64}
   net: {width: 0.25}
 tracks_per_batch: 16
-steps_per_epoch: 100
+steps_per_epoch: 150
 epochs: 30
 milestones: [20, 26]
 max_minutes: 12.5
 val_max_frames: 40
 threads: 1
-tracker: default
+tracker: pointtrack  # selection by val IDS with PointTrack's association (spec §4)
 val_metric: IDS

@@ -221,25 +221,28 @@ def _sample_segments(buf, seg_start, area, ch, cw, cfg, generator, fg_idx=None, 
     rb = torch.minimum(seg_start[:, None] + torch.arange(hc + 1, device=dev)[None] * cw[:, None], seg_end[:, None])
     per_row = torch.diff(torch.searchsorted(fg_pos, rb), dim=1)  # (K, hc)
     sum_r = (per_row * torch.arange(hc, device=dev)[None]).sum(1)
-    cs = torch.cat([fg_pos.new_zeros(1), torch.cumsum(fg_pos, 0)])
-    sum_pos = cs[fg_off + fg_count] - cs[fg_off] - fg_count * seg_start
+    cs = torch.cumsum(fg_pos, 0)
+    csn = len(cs)
+
+    def upto(i):  # sum of fg_pos[:i]
+        return torch.where(i > 0, cs[(i - 1).clamp(0, max(csn - 1, 0))], 0) if csn else torch.zeros_like(i)
+
+    sum_pos = upto(fg_off + fg_count) - upto(fg_off) - fg_count * seg_start
     sum_c = sum_pos - cw * sum_r
     cnt = fg_count.clamp(min=1).to(torch.float64)
     cy = sum_r.to(torch.float64) / cnt
     cx = sum_c.to(torch.float64) / cnt
 
-    if fg_idx is None:
-        fg_idx = sample_ranks(fg_count, cfg.n_fg, generator)
-    if env_idx is None:
-        env_idx = sample_ranks(env_count, cfg.n_env, generator)
-    fg_idx = torch.as_tensor(fg_idx, device=dev).to(torch.int64)
-    env_idx = torch.as_tensor(env_idx, device=dev).to(torch.int64)
-    if fg_idx.shape != (k, cfg.n_fg) or env_idx.shape != (k, cfg.n_env):
-        raise ValueError(f"injected ranks {tuple(fg_idx.shape)}, {tuple(env_idx.shape)} != "
-                         f"{(k, cfg.n_fg)}, {(k, cfg.n_env)}")
-    if (fg_idx >= fg_count[:, None].clamp(min=1)).any() or (env_idx >= env_count[:, None].clamp(min=1)).any() \
-            or (fg_idx < 0).any() or (env_idx < 0).any():
-        raise ValueError("injected ranks beyond the objects' pixel counts")
+    injected = fg_idx is not None or env_idx is not None
+    fg_idx = sample_ranks(fg_count, cfg.n_fg, generator) if fg_idx is None else torch.as_tensor(fg_idx, device=dev).to(torch.int64)
+    env_idx = sample_ranks(env_count, cfg.n_env, generator) if env_idx is None else torch.as_tensor(env_idx, device=dev).to(torch.int64)
+    if injected:
+        if fg_idx.shape != (k, cfg.n_fg) or env_idx.shape != (k, cfg.n_env):
+            raise ValueError(f"injected ranks {tuple(fg_idx.shape)}, {tuple(env_idx.shape)} != "
+                             f"{(k, cfg.n_fg)}, {(k, cfg.n_env)}")
+        if (fg_idx >= fg_count[:, None].clamp(min=1)).any() or (env_idx >= env_count[:, None].clamp(min=1)).any() \
+                or (fg_idx < 0).any() or (env_idx < 0).any():
+            raise ValueError("injected ranks beyond the objects' pixel counts")
 
     # flat buffer positions of the sampled points. Environment rank q of segment s is the
     # Q-th environment pixel overall (Q = env_ord0[s] + q); it sits at Q + #{i: g_i <= Q}
