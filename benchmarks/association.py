@@ -10,7 +10,9 @@ motskit.eval is not importable). The oracle outputs the same detections with the
 
 Sequences are split: `default` was tuned on the TUNE sequences only; the tables report the
 others (REPORT). Timings: tracker.update per frame with masks already decoded (decoding
-reported separately); `ms@30` is the mean over frames with 25-35 detections.
+reported separately), split into `feat ms` (mask crops, areas, centres of mass: touches every
+mask pixel) and `assoc ms` (prediction, gate, mask IoU, Hungarian, track update, disjoint
+output); a dense run overlays three car sequences for ~25-30 masks per frame.
 
     python benchmarks/association.py [--quick] [--split report|tune|all] [--json FILE]
 """
@@ -49,7 +51,7 @@ def baseline_config() -> TrackerConfig:
 # ---- data ----------------------------------------------------------------------------
 
 
-def pseudo_gt(seq: Sequence, cls: int, link_gap: int = 3, link_jump: float = 1.0,
+def pseudo_gt(seq: Sequence, cls: int, link_gap: int = 10, link_jump: float = 1.0,
               first_jump: float = 2.0) -> Sequence:
     """Split PointTrack's ids into clean tracklets with fresh ids (cls*1000 + k, or beyond).
 
@@ -158,22 +160,21 @@ def damage(gt: Sequence, cls: int, rng: np.random.Generator, a) -> Sequence:
 
 
 def run_tracker(cfg: TrackerConfig, dets: Sequence):
-    """-> (frames with ids, update seconds per frame (array), detections per frame)."""
+    """-> (frames with ids, (frames, 2) seconds of [features, associate] per frame)."""
     tr = Tracker(cfg)
-    out, times, counts = {}, [], []
+    out, times = {}, []
     for t in range(dets.num_frames):
         d = dets.frames.get(t)
         if d is None:
             d = Detections.empty(dets.height, dets.width)
         inp = Detections(d.height, d.width, d.classes, d.scores, np.full(len(d), -1), rles=d.rles)
-        inp.get_bitmaps()  # decode outside the timed region
-        t0 = time.perf_counter()
+        inp.get_bitmaps()  # decode (RLE -> bitmaps, boxes) outside the timed region
+        inp.boxes
         res = tr.update(inp, frame=t)
-        times.append(time.perf_counter() - t0)
-        counts.append(len(d))
+        times.append((tr.last_timing["features"], tr.last_timing["associate"]))
         if len(res):
             out[t] = res
-    return out, np.array(times), np.array(counts)
+    return out, np.array(times)
 
 
 def oracle(dets: Sequence, cls: int):
@@ -263,28 +264,26 @@ def run_class(cls_name, gt, dets, cfgs, with_oracle=True):
     cls = CLASSES[cls_name]
     rows = {}
     for name, cfg in cfgs.items():
-        res, times, counts = {}, [], []
+        res, times = {}, []
         for s in gt:
-            r, tm, cn = run_tracker(cfg, dets[s])
+            r, tm = run_tracker(cfg, dets[s])
             res[s] = r
             times.append(tm)
-            counts.append(cn)
-        times, counts = np.concatenate(times), np.concatenate(counts)
+        times = np.concatenate(times)
         row = score(gt, res, cls_name)
-        row["ms/frame"] = 1e3 * float(times.mean())
-        dense = (counts >= 25) & (counts <= 35)
-        row["ms@30"] = 1e3 * float(times[dense].mean()) if dense.any() else float("nan")
+        row["feat ms"] = 1e3 * float(times[:, 0].mean())
+        row["assoc ms"] = 1e3 * float(times[:, 1].mean())
         rows[name] = row
     if with_oracle:
         res = {s: oracle(dets[s], cls) for s in gt}
         row = score(gt, res, cls_name)
-        row["ms/frame"] = row["ms@30"] = float("nan")
+        row["feat ms"] = row["assoc ms"] = float("nan")
         rows["oracle"] = row
     return rows
 
 
 def table(rows: dict, title: str) -> str:
-    cols = list(METRICS) + ["ms/frame", "ms@30"]
+    cols = list(METRICS) + ["feat ms", "assoc ms"]
     lines = [title, f"{'method':<14}" + "".join(f"{c:>10}" for c in cols)]
     for name, r in rows.items():
         cells = []
@@ -292,7 +291,7 @@ def table(rows: dict, title: str) -> str:
             v = r[c]
             if c == "IDS":
                 cells.append(f"{int(v):>10d}")
-            elif c.startswith("ms"):
+            elif c.endswith("ms"):
                 cells.append(f"{v:>10.3f}" if np.isfinite(v) else f"{'-':>10}")
             else:
                 cells.append(f"{100 * v:>10.2f}")
@@ -301,7 +300,7 @@ def table(rows: dict, title: str) -> str:
 
 
 def decode_ms(dets: dict[str, Sequence]) -> tuple[float, float]:
-    """Mean ms/frame to decode the frames' RLEs to bitmaps, and to read them from txt."""
+    """Mean ms/frame to decode the frames' RLEs to bitmaps and boxes."""
     n, dt = 0, 0.0
     for s in dets.values():
         for t in range(s.num_frames):
@@ -310,8 +309,42 @@ def decode_ms(dets: dict[str, Sequence]) -> tuple[float, float]:
             if d is not None and len(d):
                 t0 = time.perf_counter()
                 mk.decode(d.rles, (d.height, d.width))
+                mk.rle_boxes(d.rles)
                 dt += time.perf_counter() - t0
     return 1e3 * dt / max(n, 1)
+
+
+def dense_timing(root: Path, names=("0011", "0012", "0015"), start=100, frames=100, repeats=3) -> dict:
+    """ms/frame of tracker.update on ~30 real car masks per frame: frames t of several car
+    sequences (same image size) overlaid and made disjoint, decoded beforehand; min over
+    repeats per frame."""
+    seqs = [kitti_mots.read_txt(root / "car" / f"{n}.txt", validate=False) for n in names]
+    h, w = seqs[0].height, seqs[0].width
+    fr = []
+    for t in range(start, start + frames):
+        rles, n = [], 0
+        for s in seqs:
+            d = s.frames.get(t)
+            if d is not None:
+                rles += d.rles
+        d = Detections(h, w, np.ones(len(rles)), np.linspace(1.0, 0.5, len(rles)), np.full(len(rles), -1),
+                       rles=rles).disjoint()  # overlaid sequences overlap; a segmenter's masks do not
+        d = Detections(h, w, d.classes, d.scores, d.ids, rles=d.get_rles())
+        d.get_bitmaps()
+        d.boxes
+        fr.append(d)
+    out = {"objects_per_frame": float(np.mean([len(d) for d in fr])), "sequences": list(names),
+           "frames": f"{start}-{start + frames - 1}", "features_ms": {}, "associate_ms": {}}
+    for name, cfg in methods().items():
+        best = np.full((len(fr), 2), np.inf)
+        for _ in range(repeats):
+            tr = Tracker(cfg)
+            for k, d in enumerate(fr):
+                tr.update(d, frame=k)
+                best[k] = np.minimum(best[k], (tr.last_timing["features"], tr.last_timing["associate"]))
+        out["features_ms"][name] = 1e3 * float(best[:, 0].mean())
+        out["associate_ms"][name] = 1e3 * float(best[:, 1].mean())
+    return out
 
 
 def parser():
@@ -376,6 +409,14 @@ def main(argv=None) -> int:
                                     "decode_ms_per_frame": dec, "rows": rows,
                                     "default_over_oracle_hota": hr, "default_over_baseline_ids": ir}
         sys.stdout.flush()
+    if "car" in a.classes:
+        dt = dense_timing(Path(a.root))
+        out["dense_timing"] = dt
+        print(f"dense timing: {dt['objects_per_frame']:.1f} real car masks/frame (car {'+'.join(dt['sequences'])} "
+              f"overlaid, frames {dt['frames']}, decoded beforehand, min of 3 runs per frame), ms/frame:")
+        print(f"{'method':<14}{'features':>10}{'associate':>10}")
+        for k in dt["associate_ms"]:
+            print(f"{k:<14}{dt['features_ms'][k]:>10.3f}{dt['associate_ms'][k]:>10.3f}")
     path = Path(a.json) if a.json else REPO / "benchmarks" / "results" / "association.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2, default=float))

@@ -7,6 +7,7 @@ car:
   centre_weight: 0.0
   threshold: -8.000964047170747
   min_iou: 0.0
+  min_iou_max_gap: 0
   gate: true
   gate_base: 1.0
   gate_growth: 0.0
@@ -28,6 +29,7 @@ pedestrian:
   centre_weight: 0.0
   threshold: -9.089978404524484
   min_iou: 0.0
+  min_iou_max_gap: 0
   gate: true
   gate_base: 1.0
   gate_growth: 0.0

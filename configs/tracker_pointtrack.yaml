@@ -7,6 +7,7 @@ car:
   centre_weight: 0.0
   threshold: 0.8166
   min_iou: 0.0
+  min_iou_max_gap: 0
   gate: false
   gate_base: 1.0
   gate_growth: 0.5
@@ -28,6 +29,7 @@ pedestrian:
   centre_weight: 0.0
   threshold: 0.4799
   min_iou: 0.0
+  min_iou_max_gap: 0
   gate: false
   gate_base: 1.0
   gate_growth: 0.5

@@ -95,3 +95,44 @@ def test_associate_cli_bad_input_names_file_and_line(tmp_path, capsys):
     assert not out.exists() or not list(out.glob("*.txt"))
     assert main(["associate", "--detections", str(det), "--out", str(out), "--images", str(tmp_path)]) == 1
     assert "--images and --embedder go together" in capsys.readouterr().err
+
+
+def test_associate_dir_with_embedder_reseeds_per_sequence(tmp_path):
+    """A stand-in embedder (embed + reset) sees each frame's image and detections; its
+    embeddings drive the association; it is re-seeded per sequence."""
+    from motskit.tracking.associate_files import associate_dir
+    import cv2
+
+    det, img = tmp_path / "det", tmp_path / "img"
+    det.mkdir()
+    for seq in ("0000", "0001"):
+        # two cars that vanish for 4 frames and come back at each other's place
+        lines = [_line(0, 1, _sq(5, 10), 0.9), _line(0, 1, _sq(60, 10), 0.9),
+                 _line(5, 1, _sq(60, 10), 0.9), _line(5, 1, _sq(5, 10), 0.9)]
+        (det / f"{seq}.txt").write_text("\n".join(lines) + "\n")
+        (img / seq).mkdir(parents=True)
+        for t in range(6):
+            cv2.imwrite(str(img / seq / f"{t:06d}.png"), np.full((H, W, 3), t, np.uint8))
+
+    class Fake:
+        def __init__(self):
+            self.calls, self.resets = [], []
+
+        def reset(self, seed):
+            self.resets.append(seed)
+
+        def embed(self, image, dets):
+            self.calls.append((int(image[0, 0, 0]), len(dets)))
+            # the first listed detection is always the first car (at t=5 it is at x=60)
+            return np.array([[0.0, 0.0], [5.0, 0.0]], np.float32)
+
+    fake = Fake()
+    out = tmp_path / "out"
+    associate_dir(det, out, load_tracker_config("pointtrack"), images=img, embedder=fake, progress=False, seed=7)
+    assert fake.resets == [7, 7]
+    assert fake.calls == [(0, 2), (5, 2)] * 2
+    seq = kitti_mots.read_txt(out / "0000.txt")
+    # at t=5 the car at x=60 carries the first car's embedding: it keeps id 1001
+    cx = [float(seq.frames[5].centres[k, 0]) for k in range(2)]
+    got = dict(zip(seq.frames[5].ids.tolist(), cx))
+    assert got[1001] > 40 and got[1002] < 20

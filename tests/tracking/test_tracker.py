@@ -321,3 +321,25 @@ def test_frames_must_increase():
     tr.update(frame([]), frame=3)
     with pytest.raises(ValueError, match="frames must increase"):
         tr.update(frame([]), frame=3)
+
+
+def test_resolve_overlaps_equals_make_disjoint():
+    from motskit.data import masks as mk
+
+    rng = np.random.default_rng(5)
+    bm = np.zeros((6, H, W), dtype=bool)
+    for k in range(6):
+        x, y = rng.integers(0, W - 30), rng.integers(0, H - 20)
+        bm[k, y:y + int(rng.integers(5, 20)), x:x + int(rng.integers(5, 30))] = True
+    bm[5] = bm[2]  # a duplicate: loses everything to the better-scored copy
+    scores = np.array([0.5, 0.9, 0.7, 0.7, 0.1, 0.3])
+    crops, boxes, _, _ = A.frame_crops(bm, mk.mask_boxes(bm))
+    new = A.resolve_overlaps(crops, boxes, scores)
+    want = mk.make_disjoint(bm, scores)
+    for k in range(6):
+        c = new.get(k, crops[k])
+        got = np.zeros((H, W), dtype=bool)
+        x0, y0, x1, y1 = boxes[k]
+        got[y0:y1, x0:x1] = c
+        np.testing.assert_array_equal(got, want[k])
+    assert not new[5].any()

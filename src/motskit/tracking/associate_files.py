@@ -69,10 +69,13 @@ def associate_dir(
     images=None,
     embedder=None,
     progress: bool = True,
+    seed: int = 0,
 ) -> dict:
     """Track every *.txt in det_dir into out_dir/<same name>. Returns per-sequence stats.
 
-    images + embedder (an object with .embed(image_bgr, dets) -> (N, D)) enable appearance.
+    images + embedder (an object with .embed(image_bgr, dets) -> (N, D)) enable appearance;
+    an embedder with .reset(seed) is re-seeded at the start of every sequence, so each
+    sequence's output does not depend on which sequences ran before it.
     Outputs are written atomically; nothing is written for a sequence whose input is bad.
     """
     det_dir, out_dir = Path(det_dir), Path(out_dir)
@@ -99,6 +102,8 @@ def associate_dir(
         embed = None
         if find is not None:
             name = seq.name
+            if hasattr(embedder, "reset"):
+                embedder.reset(seed)
 
             def embed(t, det, name=name):
                 p = find(name, t)
@@ -121,5 +126,6 @@ def associate_dir(
             "tracked_masks": int(sum(len(d) for d in frames.values())),
             "tracks": int(len({int(i) for d in frames.values() for i in d.ids})),
             "seconds": round(dt, 4),
+            "seed": seed if embedder is not None else None,
         }
     return stats

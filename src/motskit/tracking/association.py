@@ -16,39 +16,43 @@ from motskit.data import masks as mk
 INVALID = 1e9
 
 
-def frame_crops(bitmaps: np.ndarray, boxes: np.ndarray):
+def frame_crops(bitmaps: np.ndarray, boxes: np.ndarray, index=None):
     """Full-frame masks + boxes -> (crops, int boxes (N, 4), areas (N,), centres (N, 2) (x, y)).
 
+    index: which masks to take (default all), without copying the full-frame bitmaps.
     Crops are views of `bitmaps` inside each tight box; centres are the masks' centres of
     mass R(C) (mean column, mean row); empty masks get area 0 and centre NaN.
     """
-    n = len(bitmaps)
+    index = np.arange(len(bitmaps)) if index is None else np.asarray(index)
+    n = len(index)
     ib = np.zeros((n, 4), dtype=np.int64)
     if n:
-        ib[:] = np.round(boxes).astype(np.int64)
+        ib[:] = np.round(boxes[index]).astype(np.int64)
+    h, w = bitmaps.shape[1:]
+    ar_w, ar_h = np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)
     crops = []
-    areas = np.zeros(n, dtype=np.int64)
-    centres = np.full((n, 2), np.nan, dtype=np.float64)
-    for k in range(n):
-        x0, y0, x1, y1 = ib[k]
-        c = bitmaps[k, y0:y1, x0:x1]
+    stats = np.zeros((n, 3), dtype=np.float64)  # area, sum of x, sum of y (crop coordinates)
+    for k, (i, (x0, y0, x1, y1)) in enumerate(zip(index.tolist(), ib.tolist())):
+        c = bitmaps[i, y0:y1, x0:x1]
         crops.append(c)
         if c.size:
-            rows = np.count_nonzero(c, axis=1)
-            a = int(rows.sum())
-            areas[k] = a
-            if a:
-                cols = np.count_nonzero(c, axis=0)
-                centres[k, 0] = x0 + (cols @ np.arange(c.shape[1])) / a
-                centres[k, 1] = y0 + (rows @ np.arange(c.shape[0])) / a
+            u = c.view(np.uint8)  # integer row/column counts, no BLAS (threads cost more here)
+            rows = u.sum(axis=1, dtype=np.uint32)
+            cols = u.sum(axis=0, dtype=np.uint32)
+            stats[k] = rows.sum(), cols @ ar_w[:x1 - x0], rows @ ar_h[:y1 - y0]
+    areas = np.round(stats[:, 0]).astype(np.int64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centres = np.stack([ib[:, 0] + stats[:, 1] / stats[:, 0], ib[:, 1] + stats[:, 2] / stats[:, 0]], axis=1) \
+            if n else np.zeros((0, 2))
     return crops, ib, areas, centres
 
 
 def boxes_of(det) -> np.ndarray:
-    """Tight boxes of a Detections without forcing an RLE encode or a full-bitmap scan twice."""
-    if det.rles is not None:
-        return mk.rle_boxes(det.rles)
-    return mk.mask_boxes(det.bitmaps)
+    """Tight boxes of a Detections (cached on it): from the RLEs when present (no decode),
+    else from the bitmaps; never forces an RLE encode."""
+    if "boxes" not in det._cache:
+        det._cache["boxes"] = mk.rle_boxes(det.rles) if det.rles is not None else mk.mask_boxes(det.bitmaps)
+    return det._cache["boxes"]
 
 
 def pairwise_iou(
@@ -83,6 +87,61 @@ def pairwise_iou(
         )
         if inter:
             out[i, j] = inter / (areas_a[i] + areas_b[j] - inter)
+    return out
+
+
+def any_overlap(crops, boxes) -> bool:
+    """Whether any two masks (crops in integer boxes) share a pixel; stops at the first."""
+    n = len(crops)
+    if n < 2:
+        return False
+    ix0 = np.maximum(boxes[:, None, 0], boxes[None, :, 0])
+    iy0 = np.maximum(boxes[:, None, 1], boxes[None, :, 1])
+    ix1 = np.minimum(boxes[:, None, 2], boxes[None, :, 2])
+    iy1 = np.minimum(boxes[:, None, 3], boxes[None, :, 3])
+    hit = np.triu((ix1 > ix0) & (iy1 > iy0), 1)
+    for i, j in zip(*np.nonzero(hit)):
+        x0, y0, x1, y1 = ix0[i, j], iy0[i, j], ix1[i, j], iy1[i, j]
+        a = crops[i][y0 - boxes[i, 1]:y1 - boxes[i, 1], x0 - boxes[i, 0]:x1 - boxes[i, 0]]
+        b = crops[j][y0 - boxes[j, 1]:y1 - boxes[j, 1], x0 - boxes[j, 0]:x1 - boxes[j, 0]]
+        if (a & b).any():
+            return True
+    return False
+
+
+def resolve_overlaps(crops, boxes, scores) -> dict[int, np.ndarray]:
+    """Make masks disjoint, higher score wins (ties: lower index), on crops only.
+
+    Returns {index: new crop} for the masks that lost pixels (the others are unchanged);
+    same rule as motskit.data.masks.make_disjoint.
+    """
+    n = len(crops)
+    out: dict[int, np.ndarray] = {}
+    if n < 2:
+        return out
+    ix0 = np.maximum(boxes[:, None, 0], boxes[None, :, 0])
+    iy0 = np.maximum(boxes[:, None, 1], boxes[None, :, 1])
+    ix1 = np.minimum(boxes[:, None, 2], boxes[None, :, 2])
+    iy1 = np.minimum(boxes[:, None, 3], boxes[None, :, 3])
+    hit = (ix1 > ix0) & (iy1 > iy0)
+    np.fill_diagonal(hit, False)
+    if not hit.any():
+        return out
+    order = np.argsort(-np.asarray(scores, dtype=np.float64), kind="stable")
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    for i, j in zip(*np.nonzero(hit)):
+        if rank[j] >= rank[i]:
+            continue  # only a higher-ranked j takes pixels from i
+        x0, y0, x1, y1 = ix0[i, j], iy0[i, j], ix1[i, j], iy1[i, j]
+        wi = (slice(y0 - boxes[i, 1], y1 - boxes[i, 1]), slice(x0 - boxes[i, 0], x1 - boxes[i, 0]))
+        wj = (slice(y0 - boxes[j, 1], y1 - boxes[j, 1]), slice(x0 - boxes[j, 0], x1 - boxes[j, 0]))
+        ci = out.get(i, crops[i])
+        both = ci[wi] & crops[j][wj]
+        if both.any():
+            if i not in out:
+                ci = out[i] = crops[i].copy()
+            ci[wi] &= ~both
     return out
 
 

@@ -39,6 +39,7 @@ class ClassParams:
     centre_weight: float = 0.0
     threshold: float = 0.0  # a pair is a candidate only if sim > threshold
     min_iou: float = 0.0  # ... and IoU >= min_iou
+    min_iou_max_gap: int = 0  # apply min_iou only to tracks last seen <= this many frames ago (0: all)
     # centre-of-mass gate (the seed paper's movement limit), in units of sqrt(mask area)
     gate: bool = False
     gate_base: float = 1.0  # limit for a gap of 1 frame
@@ -89,16 +90,18 @@ _PAPER_PED = dict(emb_scale=1.0, emb_offset=0.0, iou_weight=0.54 / 1.3438,
                   gate=True, gate_base=1.0, gate_growth=0.0)
 
 # motskit's default: the paper's form plus a gap-scaled gate around a constant-velocity
-# prediction, IoU against the motion-shifted mask, a centre-distance term, an embedding EMA,
-# and score thresholds. Numbers tuned on benchmarks/association.py's tuning sequences.
-_DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, keep_alive=30, gate=True,
-                   motion=True, iou_motion=True, emb_momentum=0.8)
+# prediction (wider for tracks seen once), IoU against the motion-shifted mask (cars must
+# overlap it), a small centre-distance term, an embedding EMA, a birth score and a shorter
+# keep-alive. Tuned geometry-only with benchmarks/association.py on its TUNE sequences
+# (car 0000-0005, pedestrian 0000, 0002-0004); the reported numbers use the others.
+_DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, gate=True, motion=True, iou_motion=True,
+                   velocity_momentum=0.5, emb_momentum=0.8, centre_weight=0.1,
+                   gate_base=1.0, gate_growth=0.1, gate_new=2.0, birth_score=0.5, min_hits=1,
+                   keep_alive=8)
 _DEF_CAR = dict(_DEF_COMMON, iou_weight=0.74 / 1.0091, threshold=0.8166 / 1.0091 - 8.8102,
-                centre_weight=0.1, gate_base=0.6, gate_growth=0.3, gate_max_area_ratio=3.0,
-                birth_score=0.0, min_hits=1)
+                min_iou=0.01, gate_max_area_ratio=0.0)
 _DEF_PED = dict(_DEF_COMMON, iou_weight=0.54 / 1.3438, threshold=0.4799 / 1.3438 - 9.4471,
-                centre_weight=0.1, gate_base=0.6, gate_growth=0.3, gate_max_area_ratio=3.0,
-                birth_score=0.0, min_hits=1)
+                min_iou=0.0, gate_max_area_ratio=3.0)
 
 PRESETS: dict[str, dict] = {
     "pointtrack": {"car": _PT_CAR, "pedestrian": _PT_PED},

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 from motskit.tracking.config import ClassParams
@@ -16,46 +18,47 @@ class Track:
     crop: np.ndarray  # bool mask inside `box`
     box: np.ndarray  # int (x0, y0, x1, y1), exclusive
     area: int
-    centre: np.ndarray  # (x, y) centre of mass R(C)
+    centre: tuple  # (x, y) centre of mass R(C)
     last_frame: int
     embedding: np.ndarray | None = None
     track_id: int = -1  # -1 while tentative (fewer than min_hits hits)
     hits: int = 1
-    velocity: np.ndarray | None = None  # px / frame of the centre; None until 2 observations
+    velocity: tuple | None = None  # (vx, vy) px / frame of the centre; None until 2 observations
     scale_rate: float = 1.0  # per-frame ratio of sqrt(area)
 
     @property
     def size(self) -> float:
-        return float(np.sqrt(max(self.area, 1)))
+        return math.sqrt(max(self.area, 1))
 
     def predict(self, t: int, p: ClassParams) -> tuple[np.ndarray, float, np.ndarray]:
         """Predicted (centre, size, integer mask shift) at frame t."""
         g = min(t - self.last_frame, p.max_predict_gap)
         if not p.motion or self.velocity is None:
-            return self.centre, self.size, np.zeros(2, dtype=np.int64)
-        d = self.velocity * g
+            return np.asarray(self.centre), self.size, np.zeros(2, dtype=np.int64)
+        d = np.asarray(self.velocity) * g
         size = self.size * float(np.clip(self.scale_rate ** g, 0.5, 2.0))
         shift = np.round(d).astype(np.int64) if p.iou_motion else np.zeros(2, dtype=np.int64)
-        return self.centre + d, size, shift
+        return np.asarray(self.centre) + d, size, shift
 
     def update(self, t: int, crop, box, area: int, centre, embedding, p: ClassParams) -> None:
+        """Take a matched detection: mask, centre, velocity/scale EMAs, embedding EMA."""
         g = max(t - self.last_frame, 1)
-        v_new = (np.asarray(centre) - self.centre) / g
-        r_new = float((np.sqrt(max(area, 1)) / self.size) ** (1.0 / g))
+        cx, cy = float(centre[0]), float(centre[1])
+        vx, vy = (cx - float(self.centre[0])) / g, (cy - float(self.centre[1])) / g
+        r_new = (math.sqrt(max(area, 1)) / self.size) ** (1.0 / g)
         if self.velocity is None:
-            self.velocity = v_new
+            self.velocity = (vx, vy)
             self.scale_rate = r_new
         else:
             m = p.velocity_momentum
-            self.velocity = m * self.velocity + (1 - m) * v_new
+            self.velocity = (m * self.velocity[0] + (1 - m) * vx, m * self.velocity[1] + (1 - m) * vy)
             self.scale_rate = m * self.scale_rate + (1 - m) * r_new
         self.crop, self.box, self.area = crop, box, int(area)
-        self.centre = np.asarray(centre, dtype=np.float64)
+        self.centre = (cx, cy)
         self.last_frame = t
         self.hits += 1
         if embedding is not None:
-            e = np.asarray(embedding, dtype=np.float64)
             if self.embedding is None or p.emb_momentum == 0.0:
-                self.embedding = e
+                self.embedding = np.asarray(embedding, dtype=np.float64)
             else:
-                self.embedding = p.emb_momentum * self.embedding + (1 - p.emb_momentum) * e
+                self.embedding = p.emb_momentum * self.embedding + (1 - p.emb_momentum) * embedding

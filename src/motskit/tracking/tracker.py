@@ -11,7 +11,10 @@ tracked. Everything is deterministic: no randomness, stable orders.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
+from pycocotools import mask as mask_utils
 
 from motskit.data.classes import CAR, PEDESTRIAN
 from motskit.data.containers import Detections
@@ -30,7 +33,10 @@ def make_id(cls: int, n: int) -> int:
 
 class Tracker:
     """Online tracker. `update()` returns the tracks reported this frame as Detections with
-    ids set and disjoint masks; `reset()` starts a new sequence."""
+    ids set and disjoint masks; `reset()` starts a new sequence. After each update,
+    `last_timing` holds its seconds split into `features` (mask crops, areas, centres of
+    mass: touches every mask pixel) and `associate` (prediction, gate, IoU, Hungarian,
+    lifecycle, output)."""
 
     def __init__(self, config: TrackerConfig | None = None):
         self.config = config or TrackerConfig()
@@ -39,6 +45,7 @@ class Tracker:
     def reset(self) -> None:
         self.frame = -1
         self.tracks: list[Track] = []
+        self.last_timing: dict = {}
         self._next = {c: 1 for c in TRACKED}
 
     def _new_id(self, cls: int) -> int:
@@ -49,6 +56,7 @@ class Tracker:
     def update(self, dets: Detections, frame: int | None = None) -> Detections:
         """Associate one frame's detections. frame: its index (default: previous + 1);
         frames must increase, a skipped index counts as a frame without detections."""
+        t_start = time.perf_counter()
         t = self.frame + 1 if frame is None else int(frame)
         if t <= self.frame:
             raise ValueError(f"frame {t}: frames must increase (last was {self.frame})")
@@ -58,20 +66,19 @@ class Tracker:
         ids = np.full(n, -1, dtype=np.int64)
         keep = np.zeros(n, dtype=bool)
         if n:
-            keep = np.isin(dets.classes, TRACKED)
             for c in TRACKED:
-                p = cfg.params(c)
-                keep[dets.classes == c] &= dets.scores[dets.classes == c] >= p.match_score
+                keep |= (dets.classes == c) & (dets.scores >= cfg.params(c).match_score)
         sel = np.flatnonzero(keep)
         crops, boxes, areas = [], np.zeros((0, 4), np.int64), np.zeros(0, np.int64)
         if len(sel):
             bm = dets.get_bitmaps()
             fboxes = A.boxes_of(dets)
-            crops, boxes, areas, centres = A.frame_crops(bm[sel], fboxes[sel])
+            crops, boxes, areas, centres = A.frame_crops(bm, fboxes, sel)
             ok = areas > 0
             sel, crops = sel[ok], [c for c, o in zip(crops, ok) if o]
             boxes, areas, centres = boxes[ok], areas[ok], centres[ok]
         emb = dets.embeddings
+        t_feat = time.perf_counter()
         for c in TRACKED:
             p = cfg.params(c)
             di = np.flatnonzero(dets.classes[sel] == c)  # positions within sel
@@ -94,7 +101,7 @@ class Tracker:
                 if k in matched_d or dets.scores[sel[k]] < p.birth_score:
                     continue
                 tr = Track(c, np.ascontiguousarray(crops[k]), boxes[k].copy(), int(areas[k]),
-                           centres[k].astype(np.float64), t,
+                           (float(centres[k, 0]), float(centres[k, 1])), t,
                            None if emb is None else np.asarray(emb[sel[k]], dtype=np.float64))
                 if p.min_hits <= 1:
                     tr.track_id = self._new_id(c)
@@ -110,26 +117,69 @@ class Tracker:
                 alive.append(tr)
         self.tracks = alive
         out_idx = np.flatnonzero(ids >= 0)
-        out = dets.select(out_idx)
+        out = self._subset(dets, out_idx)
         out.ids = ids[out_idx]
-        if len(out) > 1 and self._overlapping(out_idx, sel, crops, boxes, areas):
-            out = out.disjoint()
+        if len(out) > 1:
+            out = self._disjoint(out, out_idx, sel, crops, boxes)
+        t_end = time.perf_counter()
+        self.last_timing = {"features": t_feat - t_start, "associate": t_end - t_feat}
         return out
+
+    @staticmethod
+    def _disjoint(out: Detections, out_idx, sel, crops, boxes) -> Detections:
+        """Resolve overlaps among the reported masks (higher score wins) on crops; masks left
+        empty are dropped. Only masks that lose pixels are re-encoded."""
+        pos = {int(s): k for k, s in enumerate(sel)}
+        ks = [pos[int(i)] for i in out_idx]
+        new = A.resolve_overlaps([crops[k] for k in ks], boxes[ks], out.scores)
+        if not new:
+            return out
+        h, w = out.height, out.width
+        keep = np.ones(len(out), dtype=bool)
+        rles = list(out.get_rles()) if out.rles is not None else None
+        bms = None if rles is not None else out.get_bitmaps().copy()
+        for i, c in new.items():
+            x0, y0, x1, y1 = boxes[ks[i]]
+            if not c.any():
+                keep[i] = False
+            if rles is not None:
+                full = np.zeros((h, w, 1), dtype=np.uint8, order="F")  # what pycocotools encodes
+                full[y0:y1, x0:x1, 0] = c
+                r = mask_utils.encode(full)[0]
+                r["counts"] = r["counts"].decode("ascii")
+                rles[i] = r
+            else:
+                bms[i] = False
+                bms[i, y0:y1, x0:x1] = c
+        res = Detections(h, w, out.classes, out.scores, out.ids, rles=rles, bitmaps=bms, embeddings=out.embeddings)
+        return res if keep.all() else res.select(keep)
 
     def _associate(self, t, p, tracks, di, sel, crops, boxes, areas, centres, emb):
         m = len(tracks)
-        pred = [tr.predict(t, p) for tr in tracks]
-        pc = np.array([q[0] for q in pred], dtype=np.float64).reshape(m, 2)
-        psize = np.array([q[1] for q in pred], dtype=np.float64)
-        shift = np.array([q[2] for q in pred], dtype=np.int64).reshape(m, 2)
-        gap = np.array([t - tr.last_frame for tr in tracks], dtype=np.float64)
+        # constant-velocity prediction of centre, scale and mask shift, vectorised over tracks
+        last = np.fromiter((tr.last_frame for tr in tracks), dtype=np.float64, count=m)
+        gap = t - last
+        tc = np.array([tr.centre for tr in tracks], dtype=np.float64).reshape(m, 2)
+        tsize = np.sqrt(np.maximum(np.fromiter((tr.area for tr in tracks), dtype=np.float64, count=m), 1.0))
+        has_v = np.fromiter((tr.velocity is not None for tr in tracks), dtype=bool, count=m)
+        pc, psize, shift = tc, tsize, None
+        if p.motion and has_v.any():
+            vel = np.array([tr.velocity if tr.velocity is not None else (0.0, 0.0) for tr in tracks],
+                           dtype=np.float64).reshape(m, 2)
+            rate = np.fromiter((tr.scale_rate for tr in tracks), dtype=np.float64, count=m)
+            g = np.minimum(gap, p.max_predict_gap)
+            d = vel * g[:, None]
+            pc = tc + d
+            psize = tsize * np.clip(rate ** g, 0.5, 2.0)
+            if p.iou_motion:
+                shift = np.round(d).astype(np.int64)
         dc = centres[di]
         dist = np.sqrt(((dc[:, None, :] - pc[None, :, :]) ** 2).sum(-1))
         valid = np.ones((len(di), m), dtype=bool)
         if p.gate:
             base = np.full(m, p.gate_base)
             if p.gate_new > 0:
-                base[[tr.velocity is None for tr in tracks]] = p.gate_new
+                base[~has_v] = p.gate_new
             limit = psize * (base + p.gate_growth * (gap - 1))
             valid &= dist <= limit[None, :]
         if p.gate_max_area_ratio > 0:
@@ -148,16 +198,21 @@ class Tracker:
         sim = A.similarity(p, iou, dists, dist / np.maximum(psize, 1.0)[None, :])
         valid &= sim > p.threshold
         if p.min_iou > 0:
-            valid &= iou >= p.min_iou
+            need = np.ones(m, dtype=bool) if p.min_iou_max_gap <= 0 else gap <= p.min_iou_max_gap
+            valid &= (iou >= p.min_iou) | ~need[None, :]
         return A.solve(sim, valid)
 
     @staticmethod
-    def _overlapping(out_idx, sel, crops, boxes, areas) -> bool:
-        pos = {int(s): k for k, s in enumerate(sel)}
-        ks = [pos[int(i)] for i in out_idx]
-        if len(ks) < 2:
-            return False
-        b = boxes[ks]
-        iou = A.pairwise_iou([crops[k] for k in ks], b, areas[ks], [crops[k] for k in ks], b, areas[ks])
-        np.fill_diagonal(iou, 0)
-        return bool((iou > 0).any())
+    def _subset(dets: Detections, idx: np.ndarray) -> Detections:
+        """dets[idx] without copying full-frame bitmaps when RLEs exist or nothing is dropped."""
+        if len(idx) == len(dets):
+            out = Detections(dets.height, dets.width, dets.classes, dets.scores, dets.ids.copy(),
+                             rles=dets.rles, bitmaps=dets.bitmaps, embeddings=dets.embeddings)
+            out._cache.update(dets._cache)
+            return out
+        if dets.rles is not None:
+            return Detections(dets.height, dets.width, dets.classes[idx], dets.scores[idx], dets.ids[idx],
+                              rles=[dets.rles[i] for i in idx],
+                              embeddings=None if dets.embeddings is None else dets.embeddings[idx])
+        return dets.select(idx)
+
