@@ -8,8 +8,8 @@ For each foreground count n (environment n/2): track the GT masks (ids stripped)
 sequence of --data with the tracker and the embedder at n points, evaluate (IDS, AssA), and
 time the embedding (point clouds + network) per frame of those sequences and for a 30-object
 1242x375 frame, for the checkpoint's network and for the spec's full-width network
-(untrained; time only). The CPU default is the smallest n whose IDS is within 10% (and 2
-switches) of the best n. Run with nice; the CPU is shared, so times are medians.
+(untrained; time only). The CPU default is the smallest n whose IDS is within 15% (or 2
+switches) of the best n (10% picked 1000+500 for 31 vs 35 IDS at 11x the time). Run with nice; the CPU is shared, so times are medians.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def main() -> None:
                      "ms_30_full_net": time_embed(full, img, d30, repeats=2 if n >= 512 else 3)})
         print(rows[-1], flush=True)
     best = min(r["IDS"] for r in rows)
-    ok = [r for r in rows if r["IDS"] <= max(best * 1.1, best + 2)]
+    ok = [r for r in rows if r["IDS"] <= max(best * 1.15, best + 2)]
     choice = min(ok, key=lambda r: r["n_fg"])
     print(f"\n{len(seqs)} sequences of {args.data}, tracker '{args.tracker}', embedder {args.embedder} "
           f"(trained at {base.cfg.points.n_fg}+{base.cfg.points.n_env}); frame {seqs[0]}/{t_mid}: {len(fdet)} objects")
@@ -94,7 +94,7 @@ def main() -> None:
     for r in rows:
         print(f"{str(r['n_fg']) + '+' + str(r['n_env']):>14s} {r['IDS']:5d} {r['car_IDS']:5d} {r['ped_IDS']:5d} "
               f"{r['AssA']:6.3f} {r['ms_frame']:9.1f} {r['ms_30']:10.1f} {r['ms_30_full_net']:19.1f}")
-    print(f"CPU default: {choice['n_fg']}+{choice['n_env']} (smallest count within 10% of the best IDS {best})")
+    print(f"CPU default: {choice['n_fg']}+{choice['n_env']} (smallest count within 15% of the best IDS {best})")
     out = {"data": args.data, "embedder": args.embedder, "tracker": args.tracker, "geometry": geo, "rows": rows,
            "choice": [choice["n_fg"], choice["n_env"]]}
     p = Path(args.json)

@@ -105,3 +105,24 @@ def test_associate_cli_with_embedder(ckpt, tiny_root, tmp_path):
         got = res.frame(t)
         assert sorted(got.ids.tolist()) == sorted(want.ids.tolist())
     assert len(res.frames) == 8
+
+
+def test_bundled_weights_tell_the_two_cars_apart(tiny_root):
+    """The committed embedder (trained on synth data) loads, and on the hand-made frames the
+    same car one frame later is closer than the other car (red vs blue, crossing)."""
+    from pathlib import Path
+
+    import motskit
+
+    path = Path(motskit.__file__).parent / "weights" / "pointtrack_synth_cpu.pt"
+    emb = load_embedder(path, "cpu")
+    assert emb.cfg.mode == "per_class" and emb.dim == 32
+    lay = KittiMOTSLayout(tiny_root)
+    gt = lay.load_gt("0000")
+    e = {t: emb.embed(lay.read_image("0000", t), gt.frames[t]) for t in range(8)}
+    wins = 0
+    for t in range(7):
+        same = np.linalg.norm(e[t][0] - e[t + 1][0]) + np.linalg.norm(e[t][1] - e[t + 1][1])
+        other = np.linalg.norm(e[t][0] - e[t + 1][1]) + np.linalg.norm(e[t][1] - e[t + 1][0])
+        wins += same < other
+    assert wins == 7

@@ -116,5 +116,7 @@ class TrainConfig:
 
 
 def cpu_points() -> PointCloudConfig:
-    """CPU default point counts (chosen in benchmarks/embed_points.py): 250 + 125."""
-    return PointCloudConfig(n_fg=250, n_env=125)
+    """CPU default point counts, chosen with benchmarks/embed_points.py on held-out synthetic
+    crossing sequences: 128 + 64 gave 35 IDS at 13 ms/frame (20 objects) against 31 IDS at
+    146 ms for 1000 + 500 and 123 IDS without embeddings."""
+    return PointCloudConfig(n_fg=128, n_env=64)
