@@ -12,11 +12,13 @@
 # Model: the narrow R18 `tiny` preset (1.3M parameters, ~5 MB), random init (no ImageNet
 # weights offline). The light scale ranges are halved because the input short side is 192
 # instead of 448 (objects are about half as big as the ranges were made for).
-# LR: the spec's COCO recipe is 0.01 for 16 images, i.e. 0.0025 for our batch of 4 by
-# linear scaling; training from scratch on a short schedule we use 6x that (0.015) with a
-# 100-iteration warmup, x0.1 after epoch 4 of 5 (~675 iterations: what fits 30 CPU
-# minutes at the ~2.6 s/iteration we got on the shared CPU), gradient clipping at 35. The seed paper's 0.05 (StepLR) is for
-# an unstated batch size and COCO-pretrained weights.
+# LR: the spec's COCO recipe is 0.01 for 16 images, i.e. 0.00125 for our batch of 2 by
+# linear scaling; training from scratch on a short schedule we use 8x that (0.01) with a
+# 100-iteration warmup, x0.1 after epoch 5 of 7 (270 iterations per epoch), gradient
+# clipping at 35. The seed paper's 0.05 (StepLR) is for an unstated batch size and
+# COCO-pretrained weights. Batch 2 rather than 4: twice the updates in the same CPU time.
+# bfloat16 autocast on the CPU (AMX): ~1.5x faster steps. max_minutes caps the wall clock
+# at the 30-minute budget (the run stops after the step that passes it and saves).
 model_preset: tiny
 model:
   scale_ranges: [[1, 28], [14, 56], [28, 112], [56, 224], [112, 448]]
@@ -28,21 +30,23 @@ augment:
   brightness: 0.2
   contrast: 0.2
   saturation: 0.2
-  hue: 0.0            # hue jitter is slow on the CPU (HSV round trip)
+  hue: 0.0             # hue jitter is slow on the CPU (HSV round trip)
 train_split: train
 frame_stride: 1
 num_workers: 1         # data + targets in one worker process, overlapping the step
-epochs: 5
-batch_size: 4
-lr: 0.015
+epochs: 7
+batch_size: 2
+lr: 0.01
 momentum: 0.9
 weight_decay: 0.0001
 warmup_iters: 100
 warmup_ratio: 0.01
-lr_steps: [4]
+lr_steps: [5]
 lr_gamma: 0.1
 grad_clip: 35.0
 amp: true
+cpu_bf16: true
 seed: 0
 log_every: 10
 num_threads: 1
+max_minutes: 29.5

@@ -74,3 +74,24 @@ def test_eval_seg_cli_last_line(toy_kitti, tmp_path, capsys):
     assert 0.0 <= v <= 1.0
     assert "frames: 2  gt instances: 4" in lines[0]
     assert main(["eval-seg", "--weights", str(ck), "--data", str(root), "--split", "nosuch"]) == 1
+
+
+def test_bundled_synth_checkpoint():
+    """The committed checkpoint: small, loads strictly, carries its recipe's config, and
+    runs on a frame of the size it was trained for."""
+    from pathlib import Path
+
+    import torch
+
+    import motskit
+    from motskit.models.solov2.checkpoint import load_segmenter
+
+    path = Path(motskit.__file__).parent / "weights" / "solov2_tiny_synth.pt"
+    assert path.is_file()
+    assert path.stat().st_size <= 25 * 2**20
+    ck = torch.load(path, map_location="cpu", weights_only=True)
+    assert ck["classes"] == ["car", "pedestrian"] and ck["motskit_version"] == motskit.__version__
+    model = load_segmenter(path)
+    assert model.config.backbone == "resnet18" and tuple(model.config.test_scale) == (640, 192)
+    dets = model.predict(np.zeros((192, 640, 3), np.uint8))
+    assert len(dets) == 1 and (dets[0].height, dets[0].width) == (192, 640)

@@ -76,3 +76,11 @@ def test_train_seg_cli(toy_kitti, tmp_path, capsys):
     cfg.write_text("nosuchkey: 1\n")
     assert main(["train", "seg", "--data", str(root), "--config", str(cfg), "--out", str(tmp_path / "o")]) == 1
     assert "unknown key(s) ['nosuchkey']" in capsys.readouterr().err
+
+
+def test_max_minutes_stops_after_the_step_and_saves(toy_kitti, tmp_path):
+    torch.set_num_threads(1)
+    root = toy_kitti(seqs={"0000": 4}, splits={"train": ["0000"]})
+    res = train(tiny_cfg(max_minutes=0.0, cpu_bf16=True), root, tmp_path / "t", progress=False)
+    assert res["iterations"] == 1 and res["epochs"] == 1
+    assert load_segmenter(res["checkpoint"]).config.backbone == "resnet18"

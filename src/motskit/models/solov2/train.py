@@ -71,6 +71,7 @@ class TrainSegConfig:
     seed: int = 0
     log_every: int = 20
     max_iters: int | None = None         # stop early (smoke tests)
+    max_minutes: float | None = None     # wall-clock budget: stop (and save) after the step that passes it
     num_threads: int | None = None       # torch CPU threads (None: leave as is)
 
 
@@ -207,7 +208,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
             raise FileNotFoundError(f"{state_path}: nothing to resume from")
         st = torch.load(state_path, map_location="cpu", weights_only=False)
         def same(d):  # the length of the run may change on resume, nothing else
-            return {k: v for k, v in d.items() if k not in ("epochs", "max_iters")}
+            return {k: v for k, v in d.items() if k not in ("epochs", "max_iters", "max_minutes")}
         if same(st["train_config"]) != same(to_dict(cfg)):
             raise ValueError(f"{state_path}: was written with another training config; "
                              "resume with the same --config (only epochs may differ)")
@@ -282,7 +283,17 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
                 acc = {k: 0 for k in acc}
             if cfg.max_iters is not None and it >= cfg.max_iters:
                 stop = True
+            if cfg.max_minutes is not None:
+                over = torch.tensor(float(time.time() - t0 > 60 * cfg.max_minutes))
+                if world > 1:  # every rank stops at the same step
+                    dist.all_reduce(over, op=dist.ReduceOp.MAX)
+                stop = stop or bool(over > 0)
+            if stop:
                 break
+        if stop and rank == 0:
+            print(f"stopping at iteration {it} (epoch {epoch + 1}): "
+                  f"{'max_iters' if cfg.max_iters is not None and it >= cfg.max_iters else 'max_minutes'} reached",
+                  flush=True)
         if acc["n"]:
             last = _log(metrics_path, fields, epoch, it, opt, acc, t0, rank, bar)
         if rank == 0:
