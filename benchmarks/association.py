@@ -1,7 +1,10 @@
 """Association benchmark on real trajectories (PointTrack's KITTI MOTS test-set output).
 
-Pseudo ground truth: PointTrack's masks with its ids split at temporal gaps into clean
-tracklets (the files reuse ids across gaps). Detections: the pseudo-GT damaged as a detector
+Pseudo ground truth: PointTrack's masks with its ids split into clean tracklets wherever
+the id jumps (the files reuse ids for other objects, across gaps and even between
+consecutive frames): a link survives only if the gap is <= 10 frames and the centre of mass
+lies within 1 x gap x sqrt(area) of the tracklet's constant-velocity prediction (2x for a
+tracklet's second mask). Detections: the pseudo-GT damaged as a detector
 would -- missed masks, occlusion gaps of several frames, a few pixels of jitter (masks
 shifted), false positives (real masks from other frames, moved, living 1-3 frames) with
 overlapping score ranges -- ids stripped. Each tracker re-tracks the detections (geometry
@@ -172,8 +175,8 @@ def run_tracker(cfg: TrackerConfig, dets: Sequence):
         inp.boxes
         res = tr.update(inp, frame=t)
         times.append((tr.last_timing["features"], tr.last_timing["associate"]))
-        if len(res):
-            out[t] = res
+        if len(res):  # keep RLEs only: full-frame bitmaps of every frame would not fit in memory
+            out[t] = Detections(res.height, res.width, res.classes, res.scores, res.ids, rles=res.get_rles())
     return out, np.array(times)
 
 
@@ -183,7 +186,8 @@ def oracle(dets: Sequence, cls: int):
         ids = d.ids.copy()
         fp = ids < 0
         ids[fp] = 10 ** 7 + (-ids[fp])  # each FP its own id
-        out[t] = Detections(d.height, d.width, d.classes, d.scores, ids, rles=d.rles).disjoint()
+        o = Detections(d.height, d.width, d.classes, d.scores, ids, rles=d.rles).disjoint()
+        out[t] = Detections(o.height, o.width, o.classes, o.scores, o.ids, rles=o.get_rles())
     return out
 
 
@@ -314,7 +318,7 @@ def decode_ms(dets: dict[str, Sequence]) -> tuple[float, float]:
     return 1e3 * dt / max(n, 1)
 
 
-def dense_timing(root: Path, names=("0011", "0012", "0015"), start=100, frames=100, repeats=3) -> dict:
+def dense_timing(root: Path, names=("0011", "0012", "0015"), start=100, frames=80, repeats=3) -> dict:
     """ms/frame of tracker.update on ~30 real car masks per frame: frames t of several car
     sequences (same image size) overlaid and made disjoint, decoded beforehand; min over
     repeats per frame."""

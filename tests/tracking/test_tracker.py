@@ -343,3 +343,13 @@ def test_resolve_overlaps_equals_make_disjoint():
         got[y0:y1, x0:x1] = c
         np.testing.assert_array_equal(got, want[k])
     assert not new[5].any()
+
+
+@pytest.mark.parametrize("max_gap,gap,same", [(0, 1, False), (0, 3, False), (1, 1, False), (1, 3, True)])
+def test_min_iou_and_its_gap_limit(max_gap, gap, same):
+    # 12 px move of a 10x10 square: inside a 2-size gate but no overlap (IoU 0 < 0.01);
+    # min_iou_max_gap=1 applies the overlap rule only to tracks seen in the previous frame
+    tr = Tracker(cfg(gate=True, gate_base=2.0, gate_growth=0.0, min_iou=0.01, min_iou_max_gap=max_gap))
+    tr.update(frame([(20, 20, 1)]), frame=0)
+    out = tr.update(frame([(32, 20, 1)]), frame=gap)
+    assert ids_of(out) == ([1001] if same else [1002])

@@ -90,25 +90,6 @@ def pairwise_iou(
     return out
 
 
-def any_overlap(crops, boxes) -> bool:
-    """Whether any two masks (crops in integer boxes) share a pixel; stops at the first."""
-    n = len(crops)
-    if n < 2:
-        return False
-    ix0 = np.maximum(boxes[:, None, 0], boxes[None, :, 0])
-    iy0 = np.maximum(boxes[:, None, 1], boxes[None, :, 1])
-    ix1 = np.minimum(boxes[:, None, 2], boxes[None, :, 2])
-    iy1 = np.minimum(boxes[:, None, 3], boxes[None, :, 3])
-    hit = np.triu((ix1 > ix0) & (iy1 > iy0), 1)
-    for i, j in zip(*np.nonzero(hit)):
-        x0, y0, x1, y1 = ix0[i, j], iy0[i, j], ix1[i, j], iy1[i, j]
-        a = crops[i][y0 - boxes[i, 1]:y1 - boxes[i, 1], x0 - boxes[i, 0]:x1 - boxes[i, 0]]
-        b = crops[j][y0 - boxes[j, 1]:y1 - boxes[j, 1], x0 - boxes[j, 0]:x1 - boxes[j, 0]]
-        if (a & b).any():
-            return True
-    return False
-
-
 def resolve_overlaps(crops, boxes, scores) -> dict[int, np.ndarray]:
     """Make masks disjoint, higher score wins (ties: lower index), on crops only.
 

@@ -11,8 +11,9 @@ The similarity of detection i and track j (both of one class) is
     sim = emb_scale * (emb_offset - D(e_i, e_j)) + iou_weight * IoU(mask_i, mask_j)
           - centre_weight * |R(C_i) - predicted R(C_j)| / size_j
 
-with D the Euclidean distance of embeddings; without embeddings D is taken as 0 (the
-distance term drops out, leaving its constant). A pair is a candidate only when
+with D the Euclidean distance of the detection's embedding to the track's embedding memory
+(EMA); without embeddings (on the detections or on any of the class's active tracks) D is
+taken as 0: the distance term drops out, leaving its constant s * o. A pair is a candidate only when
 sim > threshold, IoU >= min_iou and (if gate) it passes the centre-of-mass gate:
 |R(C_i) - predicted R(C_j)| <= size_j * (gate_base + gate_growth * (gap - 1)),
 size_j = sqrt(mask area), gap = frames since the track was last seen.

@@ -31,7 +31,8 @@ class Track:
         return math.sqrt(max(self.area, 1))
 
     def predict(self, t: int, p: ClassParams) -> tuple[np.ndarray, float, np.ndarray]:
-        """Predicted (centre, size, integer mask shift) at frame t."""
+        """Predicted (centre, size, integer mask shift) at frame t (the single-track form of
+        what Tracker._associate computes vectorised over a frame's tracks)."""
         g = min(t - self.last_frame, p.max_predict_gap)
         if not p.motion or self.velocity is None:
             return np.asarray(self.centre), self.size, np.zeros(2, dtype=np.int64)
