@@ -6,7 +6,11 @@ points works (PointTrack's fixed-kernel pools carry no weights, so its weights w
 Output: a 32-d embedding, not L2-normalised (distances are Euclidean on raw vectors).
 
 `EmbeddingModel` holds the category-aware variants: one network per class (ModuleDict,
-the seed paper's choice) or one network conditioned on a one-hot class input.
+the seed paper's choice) or one network conditioned on a one-hot class input. On held-out
+synthetic crossing sequences (same data, same 12.5-minute CPU budget, width 0.25, 128 + 64
+points; configs/embed_synth_cpu*.yaml) per-class networks did better: 35 ID switches
+(AssA 0.795) against 38 (0.762) for the val-selected checkpoints and 32 (0.820) against 42
+(0.763) for the last ones, with 123 (0.575) for geometry only (PointTrack's association).
 """
 
 from __future__ import annotations

@@ -183,8 +183,8 @@ def build_point_clouds(
         prio = torch.where(classes[pj] == own[pk], 3, torch.where(classes[pj] == IGNORE, 1, 2))
     else:
         prio = torch.where(classes[pj] == own[pk], 3, 0)
-    hit = u8.reshape(-1)[eflat[pk] + (pj * (H * W))[:, None]] * prio.to(torch.uint8)[:, None]  # (P, n_env)
-    best = torch.zeros((k, n_env), dtype=torch.uint8, device=dev)
+    hit = u8.reshape(-1)[eflat[pk] + (pj * (H * W))[:, None]].to(torch.int32) * prio.to(torch.int32)[:, None]
+    best = torch.zeros((k, n_env), dtype=torch.int32, device=dev)  # (K, n_env) best priority
     if len(pk):
         best.scatter_reduce_(0, pk[:, None].expand_as(hit), hit, "amax")
     lut = torch.tensor([LABEL_BACKGROUND, LABEL_IGNORE, LABEL_OTHER_CLASS, LABEL_SAME_CLASS], device=dev)
