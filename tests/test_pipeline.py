@@ -32,7 +32,7 @@ class OracleSegmenter:
     def __init__(self, seq):
         self.seq, self.t = seq, 0
 
-    def predict(self, images):
+    def predict(self, images, min_score=0.0):
         det = self.seq.frame(self.t)
         self.t += 1
         det = det.select(det.classes != IGNORE)

@@ -36,6 +36,7 @@ class PipelineConfig:
     tracker: str = "default"
     device: str = "cpu"
     seed: int = 0
+    min_score: float = 0.3
 
 
 def bundled_weights(kind: str) -> Path:
@@ -79,12 +80,14 @@ class StageTimer:
 class MOTSPipeline:
     """Segmenter + optional embedder + tracker, with per-stage timings."""
 
-    def __init__(self, segmenter, tracker, embedder=None, device: str = "cpu", seed: int = 0):
+    def __init__(self, segmenter, tracker, embedder=None, device: str = "cpu", seed: int = 0,
+                 min_score: float = 0.0):
         self.segmenter = segmenter
         self.tracker = tracker
         self.embedder = embedder
         self.device = device
         self.seed = seed
+        self.min_score = min_score
         self.timer = StageTimer(device)
 
     @classmethod
@@ -101,7 +104,7 @@ class MOTSPipeline:
             emb_path = bundled_weights("pointtrack") if cfg.embedder == "bundled" else Path(cfg.embedder)
             embedder = load_embedder(emb_path, device=cfg.device)
         tracker = Tracker(load_tracker_config(cfg.tracker))
-        return cls(segmenter, tracker, embedder, device=cfg.device, seed=cfg.seed)
+        return cls(segmenter, tracker, embedder, device=cfg.device, seed=cfg.seed, min_score=cfg.min_score)
 
     def reset(self) -> None:
         """Start a new sequence: fresh track state and a re-seeded point sampler."""
@@ -112,8 +115,8 @@ class MOTSPipeline:
     def step(self, image_bgr: np.ndarray) -> Detections:
         """One frame in, the frame's tracks (ids set, disjoint masks) out."""
         t0 = self.timer.start()
-        dets = self.segmenter.predict([image_bgr])[0]
-        dets = dets.select(np.isin(dets.classes, (CAR, PEDESTRIAN)))
+        dets = self.segmenter.predict([image_bgr], min_score=self.min_score)[0]
+        dets = dets.select(np.isin(dets.classes, (CAR, PEDESTRIAN)) & (dets.scores >= self.min_score))
         t0 = self.timer.stop("segmentation", t0)
         if self.embedder is not None and len(dets):
             if hasattr(self.embedder, "point_clouds"):

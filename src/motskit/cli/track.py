@@ -12,6 +12,7 @@ def add_pipeline_args(p) -> None:
     p.add_argument("--tracker", default="default", help="tracker preset (default, paper, pointtrack) or YAML")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda:0")
     p.add_argument("--seed", type=int, default=0, help="seed of the point sampling")
+    p.add_argument("--min-score", type=float, default=0.3, help="segmentations below this score are not tracked")
 
 
 def pipeline_config(args) -> PipelineConfig:
@@ -21,6 +22,7 @@ def pipeline_config(args) -> PipelineConfig:
         tracker=args.tracker,
         device=args.device,
         seed=args.seed,
+        min_score=args.min_score,
     )
 
 

@@ -104,6 +104,11 @@ def test_decode_hand_crafted():
     _, scores, _ = decode_single([c[0] for c in cates], [k[0] for k in kernels], mf[0], META,
                                  _cfg(max_per_img=1))
     assert len(scores) == 1
+    # min_score (tracking's threshold) keeps the two scores above sig(-1) * m = 0.269 only
+    _, scores, labels = decode_single([c[0] for c in cates], [k[0] for k in kernels], mf[0], META,
+                                      _cfg(), min_score=0.25)
+    np.testing.assert_allclose(scores.numpy(), [sig(2.0) * m, sig(-1.0) * m], rtol=1e-5)
+    np.testing.assert_array_equal(labels.numpy(), [1, 2])
 
 
 def test_postprocess_disjoint_and_batch():

@@ -116,7 +116,8 @@ class ONNXSegmenter:
             m["pad_shape"] = (h, w)
         return batch, metas
 
-    def predict(self, images, disjoint: bool = True):
+    def predict(self, images, disjoint: bool = True, min_score: float = 0.0):
         batch, metas = self.preprocess(images)
         o = self(batch)
-        return postprocess(o.cate_preds, o.kernel_preds, o.mask_feats, metas, self.config, disjoint=disjoint)
+        return postprocess(o.cate_preds, o.kernel_preds, o.mask_feats, metas, self.config, disjoint=disjoint,
+                           min_score=min_score)

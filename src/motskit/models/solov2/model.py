@@ -112,10 +112,11 @@ class SOLOv2(nn.Module):
         return preprocess_images(images, self.config, device if device is not None else self.device, size)
 
     @torch.no_grad()
-    def predict(self, images, device=None, disjoint: bool = True) -> list[Detections]:
+    def predict(self, images, device=None, disjoint: bool = True, min_score: float = 0.0) -> list[Detections]:
         """BGR uint8 frame(s) -> one Detections per frame (KITTI classes, scores, bitmaps at
         the original size, disjoint for MOTS unless disjoint=False). device: where to run;
-        must be the model's device (move the model with `.to(device)`)."""
+        must be the model's device (move the model with `.to(device)`). min_score: drop
+        detections scoring below it (before upsampling, so tracking pays only for what it uses)."""
         if device is not None and torch.device(device) != self.device:
             dev = torch.device(device)
             if not (dev.type == self.device.type and dev.index is None):
@@ -127,6 +128,6 @@ class SOLOv2(nn.Module):
             batch, metas = self.preprocess(images, device)
             out = self(batch)
             return postprocess(out.cate_preds, out.kernel_preds, out.mask_feats, metas, self.config,
-                               disjoint=disjoint)
+                               disjoint=disjoint, min_score=min_score)
         finally:
             self.train(was_training)

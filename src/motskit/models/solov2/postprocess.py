@@ -43,10 +43,12 @@ def _upsample_masks(soft: torch.Tensor, meta: dict, chunk: int = 16) -> torch.Te
 
 
 def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tensor],
-                  mask_feat: torch.Tensor, meta: dict, cfg: SOLOv2Config):
+                  mask_feat: torch.Tensor, meta: dict, cfg: SOLOv2Config, min_score: float = 0.0):
     """One image. cate_preds: per level (C, S, S) logits; kernel_preds: per level (E, S, S);
     mask_feat: (E, h/4, w/4). Returns (masks (N, H0, W0) bool, scores (N,), labels (N,)
-    KITTI MOTS class ids), sorted by descending score; masks may still overlap."""
+    KITTI MOTS class ids), sorted by descending score; masks may still overlap.
+    min_score: drop final scores below it before the (costly) full-size upsampling; 0 keeps
+    SOLOv2's own output (update_thr), which is what mask AP needs."""
     head_map = cfg.head_to_mots()
     num_classes = cate_preds[0].shape[0]
     e = mask_feat.shape[0]
@@ -77,6 +79,9 @@ def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tenso
     labels = lut[cls]
     sc, labels, idx = mask_matrix_nms(binary, labels, sc, area, cfg.nms_pre, cfg.max_per_img,
                                       cfg.kernel, cfg.sigma_nms, cfg.update_thr)
+    if min_score > 0:
+        keep = sc >= min_score
+        sc, labels, idx = sc[keep], labels[keep], idx[keep]
     if idx.numel() == 0:
         return empty
     masks = _upsample_masks(soft[idx], meta) > cfg.mask_thr
@@ -85,13 +90,13 @@ def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tenso
 
 def postprocess(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tensor],
                 mask_feats: torch.Tensor, metas: list[dict], cfg: SOLOv2Config,
-                disjoint: bool = True) -> list[Detections]:
+                disjoint: bool = True, min_score: float = 0.0) -> list[Detections]:
     """Batched network outputs -> one Detections per image (bitmaps at the original size;
     KITTI MOTS classes; with disjoint=True overlaps go to the higher score)."""
     out = []
     for b, meta in enumerate(metas):
         masks, scores, labels = decode_single([c[b] for c in cate_preds], [k[b] for k in kernel_preds],
-                                              mask_feats[b], meta, cfg)
+                                              mask_feats[b], meta, cfg, min_score)
         h, w = meta["ori_shape"]
         if masks.shape[0] == 0:
             det = Detections(h, w, np.zeros(0), np.zeros(0), np.zeros(0),
