@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -422,8 +423,14 @@ def main(argv=None) -> int:
         for k in dt["associate_ms"]:
             print(f"{k:<14}{dt['features_ms'][k]:>10.3f}{dt['associate_ms'][k]:>10.3f}")
     path = Path(a.json) if a.json else REPO / "benchmarks" / "results" / "association.json"
+    out["load_average"] = os.getloadavg()
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2, default=float))
+    from motskit import config as cfgmod
+    from motskit.runinfo import write_run_record
+
+    write_run_record(path.parent, config={k: cfgmod.to_dict(v) for k, v in methods().items()}, seed=a.seed,
+                     extra={"args": vars(a)}, name=path.stem + ".run.json")
     print(f"wrote {path}")
     return 0
 
