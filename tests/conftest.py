@@ -19,3 +19,21 @@ def real_data() -> Path:
     if not REAL_DATA.is_dir():
         pytest.skip(f"real data not present at {REAL_DATA}")
     return REAL_DATA
+
+
+_TORCH_THREADS: list[int] = []
+
+
+@pytest.fixture(autouse=True)
+def _restore_torch_threads():
+    """Some tests (and modules) set torch's thread count; give every test the same start."""
+    import sys
+
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        if not _TORCH_THREADS:
+            import os
+
+            _TORCH_THREADS.append(int(os.environ.get("OMP_NUM_THREADS", 0)) or os.cpu_count() or 1)
+        torch.set_num_threads(_TORCH_THREADS[0])
+    yield

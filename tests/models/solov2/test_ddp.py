@@ -9,7 +9,7 @@ import torch
 
 SCRIPT = r'''
 import sys, torch
-torch.set_num_threads(1)
+# (thread count is set per test in test bodies; conftest resets it between tests)
 from motskit.models.solov2.train import TrainSegConfig, train
 from motskit.models.solov2.transforms import AugmentConfig
 import torch.distributed as dist

@@ -21,6 +21,10 @@ def _model():
     m = randomised(tiny_config(test_scale=(128, 64)), seed=4)
     with torch.no_grad():
         m.head.cate_pred.bias.fill_(2.0)   # fire, so there are detections to compare
+        # Sharp masks: random kernels put soft values near mask_thr=0.5, where float noise
+        # between batch sizes / thread counts / runtimes flips pixels (and Matrix NMS decays).
+        m.head.kernel_pred.weight.mul_(30.0)
+        m.head.kernel_pred.bias.mul_(30.0)
     return m
 
 
