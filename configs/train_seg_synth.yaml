@@ -1,13 +1,26 @@
-# SOLOv2 on `motskit synth` data, trained on a CPU in about 30 minutes (the recipe behind
-# src/motskit/weights/solov2_tiny_synth.pt).
+# SOLOv2 on `motskit synth` data, trained on a CPU in under 30 minutes: the recipe behind
+# src/motskit/weights/solov2_tiny_synth.pt.
 #
 # Data (640x192: KITTI's aspect ratio at about half its resolution; 24 sequences x 30
 # frames, the last 6 sequences are val.seqmap and never seen in training):
 #   motskit synth --out synth640 --sequences 24 --frames 30 --size 640x192 --seed 0
-# Train (1 CPU thread; the machine was shared):
+# Train (1 torch thread + 1 loader worker, nice'd; the 2-core machine was shared):
 #   nice -n 10 motskit train seg --data synth640 --config configs/train_seg_synth.yaml --out runs/seg_synth
 # Evaluate on the held-out sequences:
-#   motskit eval-seg --weights runs/seg_synth/model_final.pt --data synth640 --split val
+#   motskit eval-seg --weights src/motskit/weights/solov2_tiny_synth.pt --data synth640 --split val
+#
+# Result (measured): 1890 iterations (7 epochs) in 1587 s = 26.5 min wall clock; final loss
+# 1.05 (focal 0.19, dice 0.29). Mask AP on the 6 held-out val sequences (180 frames, 2367
+# GT masks): AP50 0.257 (car 0.325, pedestrian 0.189), AP 0.089, AP75 0.054 -- well short
+# of the 0.7 target. Recall at IoU 0.5 by object size sqrt(box area): <12 px 0.02, 12-20
+# 0.29, 20-32 0.44, 32-64 0.70, >64 0.75 (half the GT is under 20 px at 640x192).
+# The checkpoint was trained on data from the generator's first version (Python API,
+# SynthConfig(width=640, height=192, frames=30, sequences=24, seed=0), 12:59 UTC, before the
+# moving-camera commits); the `motskit synth` command above now writes other sequences, on
+# whose val split the same checkpoint gives AP50 0.239 (AP 0.066, AP75 0.017).
+# Tried and worse: batch 4, lr 0.015, 5 epochs, fp32 (stopped at epoch 3, AP50 0.079 on
+# every 5th val frame, ~3 s/step); this recipe with lr 0.015 and steps [4, 6] (AP50 0.206
+# vs 0.269 for this one on every 5th val frame).
 #
 # Model: the narrow R18 `tiny` preset (1.3M parameters, ~5 MB), random init (no ImageNet
 # weights offline). The light scale ranges are halved because the input short side is 192
