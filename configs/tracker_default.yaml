@@ -22,6 +22,11 @@ car:
   match_score: 0.0
   min_hits: 1
   emb_momentum: 0.8
+  emb_max_dist: 2.0
+  emb_close: 2.0
+  emb_close_gate: 0.0
+  emb_cost_limit: 2.5
+  reid_keep_alive: 60
 pedestrian:
   emb_scale: 1.0
   emb_offset: 0.0
@@ -44,3 +49,8 @@ pedestrian:
   match_score: 0.0
   min_hits: 1
   emb_momentum: 0.8
+  emb_max_dist: 2.0
+  emb_close: 2.0
+  emb_close_gate: 0.0
+  emb_cost_limit: 2.5
+  reid_keep_alive: 60

@@ -22,6 +22,11 @@ car:
   match_score: 0.0
   min_hits: 1
   emb_momentum: 0.0
+  emb_max_dist: 0.0
+  emb_close: 0.0
+  emb_close_gate: 0.0
+  emb_cost_limit: 0.0
+  reid_keep_alive: 0
 pedestrian:
   emb_scale: 1.3438
   emb_offset: 9.4471
@@ -44,3 +49,8 @@ pedestrian:
   match_score: 0.0
   min_hits: 1
   emb_momentum: 0.0
+  emb_max_dist: 0.0
+  emb_close: 0.0
+  emb_close_gate: 0.0
+  emb_cost_limit: 0.0
+  reid_keep_alive: 0

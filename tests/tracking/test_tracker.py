@@ -353,3 +353,118 @@ def test_min_iou_and_its_gap_limit(max_gap, gap, same):
     tr.update(frame([(20, 20, 1)]), frame=0)
     out = tr.update(frame([(32, 20, 1)]), frame=gap)
     assert ids_of(out) == ([1001] if same else [1002])
+
+
+# ---- embedding-aware rules (only when detections and tracks carry embeddings) -----------
+
+
+def emb_cfg(**kw) -> TrackerConfig:
+    """Gate 1 size, min IoU 0.01, keep-alive 3; embedding rules set by kw."""
+    base = dict(emb_scale=1.0, emb_offset=0.0, iou_weight=1.0, threshold=-10.0, gate=True, gate_base=1.0,
+                gate_growth=0.0, min_iou=0.01, keep_alive=3)
+    base.update(kw)
+    return TrackerConfig(car=ClassParams(**base), pedestrian=ClassParams(**base))
+
+
+@pytest.mark.parametrize("d,same", [(0.9, True), (1.0, True), (1.1, False)])
+def test_close_embedding_skips_gate_and_min_iou(d, same):
+    # a 40 px jump of a 10x10 square: 4 sizes (gate 1) and IoU 0 (min_iou 0.01) -> only a
+    # pair with D <= emb_close = 1 is a candidate
+    tr = Tracker(emb_cfg(emb_close=1.0))
+    tr.update(frame([(20, 20, 1)], emb=[[0.0, 0.0]]))
+    out = tr.update(frame([(60, 20, 1)], emb=[[d, 0.0]]))
+    assert ids_of(out) == ([1001] if same else [1002])
+
+
+@pytest.mark.parametrize("gate_factor,same", [(0.0, True), (5.0, True), (3.0, False)])
+def test_close_embedding_gate_factor(gate_factor, same):
+    # 40 px = 4 sizes: inside 5x the gate, outside 3x; 0 means no gate for close pairs
+    tr = Tracker(emb_cfg(emb_close=1.0, emb_close_gate=gate_factor, min_iou=0.0))
+    tr.update(frame([(20, 20, 1)], emb=[[0.0, 0.0]]))
+    assert ids_of(tr.update(frame([(60, 20, 1)], emb=[[0.5, 0.0]]))) == ([1001] if same else [1002])
+
+
+def test_close_embedding_skips_area_ratio():
+    # 10x10 -> 10x40 (ratio 4 > 2), same place: rejected geometrically, accepted when close
+    for e1, same in (([0.2, 0.0], True), ([3.0, 0.0], False)):
+        tr = Tracker(emb_cfg(emb_close=1.0, gate_base=5.0, gate_max_area_ratio=2.0, min_iou=0.0))
+        tr.update(frame([(20, 10, 1, 1.0, 10, 10)], emb=[[0.0, 0.0]]))
+        out = tr.update(frame([(20, 10, 1, 1.0, 10, 40)], emb=[e1]))
+        assert ids_of(out) == ([1001] if same else [1002])
+
+
+@pytest.mark.parametrize("d,same", [(1.9, True), (2.1, False)])
+def test_emb_max_dist_vetoes_a_geometrically_perfect_pair(d, same):
+    tr = Tracker(emb_cfg(emb_max_dist=2.0))
+    tr.update(frame([(20, 20, 1)], emb=[[0.0, 0.0]]))
+    assert ids_of(tr.update(frame([(20, 20, 1)], emb=[[d, 0.0]]))) == ([1001] if same else [1002])
+
+
+def test_embedding_rules_do_nothing_without_embeddings():
+    # the same 40 px jump without embeddings stays a new track, and an identical config
+    # without the rules gives identical ids on a geometry-only sequence
+    on = emb_cfg(emb_close=1.0, emb_max_dist=2.0, emb_cost_limit=1.0, reid_keep_alive=10)
+    tr = Tracker(on)
+    tr.update(frame([(20, 20, 1)]))
+    assert ids_of(tr.update(frame([(60, 20, 1)]))) == [1002]
+    seq = [[(20, 20, 1), (50, 20, 1)], [(23, 20, 1), (47, 21, 1)], [], [], [], [], [(30, 20, 1)], [(33, 20, 1)]]
+    a, b = Tracker(on), Tracker(emb_cfg())
+    for objs in seq:
+        assert ids_of(a.update(frame(objs))) == ids_of(b.update(frame(objs)))
+
+
+@pytest.mark.parametrize("gap,d,same", [(3, 3.0, True), (5, 0.5, True), (5, 1.5, False), (10, 0.5, True),
+                                        (11, 0.5, False)])
+def test_reid_keep_alive(gap, d, same):
+    # keep_alive 3: up to gap 3 any candidate pair matches (here the same place, IoU 1);
+    # beyond it, up to reid_keep_alive 10, only close pairs (D <= 1) re-identify the track
+    tr = Tracker(emb_cfg(emb_close=1.0, reid_keep_alive=10))
+    tr.update(frame([(20, 20, 1)], emb=[[0.0, 0.0]]), frame=0)
+    for t in range(1, gap):
+        tr.update(frame([], emb=None), frame=t)
+    out = tr.update(frame([(20, 20, 1)], emb=[[d, 0.0]]), frame=gap)
+    assert ids_of(out) == ([1001] if same else [1002])
+
+
+def test_reid_tracks_are_not_kept_without_embeddings():
+    tr = Tracker(emb_cfg(emb_close=1.0, reid_keep_alive=10))
+    tr.update(frame([(20, 20, 1)]), frame=0)  # no embedding: geometry keep-alive 3
+    out = tr.update(frame([(20, 20, 1)], emb=[[0.0, 0.0]]), frame=5)
+    assert ids_of(out) == [1002]
+
+
+def test_cost_limit_leaves_a_new_object_unmatched_instead_of_a_chain():
+    # tracks A (emb (0.1, 0) after frame 1) and B (emb (1, 0), unseen since frame 0); at
+    # frame 2 detections A' (emb (0.1, 0)) and a new object N (emb (0, 0.95)), far from both.
+    # No gate, IoU weight 0, everything close: cost = D. Without a limit the Hungarian must
+    # match both detections: A'->A + N->B = 0 + 1.379 beats 0.9 + 0.955, so N steals B.
+    # With cost_limit 1.2, N->B (1.379) loses to leaving N and B unmatched (0.6 + 0.6), so
+    # N starts a new track.
+    ea, eb = [0.0, 0.0], [1.0, 0.0]
+    en = [0.0, 0.95]  # |en - ea| = 0.95, |en - eb| = sqrt(1 + 0.9025) = 1.379
+    for limit, want in ((0.0, [1001, 1002]), (1.2, [1001, 1003])):
+        tr = Tracker(emb_cfg(gate=False, min_iou=0.0, iou_weight=0.0, emb_close=2.0, emb_cost_limit=limit))
+        tr.update(frame([(10, 20, 1), (60, 20, 1)], emb=[ea, eb]), frame=0)
+        tr.update(frame([(10, 20, 1)], emb=[[0.1, 0.0]]), frame=1)
+        out = tr.update(frame([(10, 20, 1), (90, 40, 1)], emb=[[0.1, 0.0], en]), frame=2)
+        assert ids_of(out) == want
+
+
+def test_solve_cost_limit_hand_computed():
+    sim = -np.array([[0.1, 0.9], [0.95, 1.5]])
+    valid = np.ones((2, 2), dtype=bool)
+    assert A.solve(sim, valid) == [(0, 0), (1, 1)]  # 0.1 + 1.5 = 1.6 < 0.9 + 0.95
+    assert A.solve(sim, valid, cost_limit=1.2) == [(0, 0)]  # 1.5 > 1.2: (1, 1) stays open
+    assert A.solve(sim, valid, cost_limit=2.0) == [(0, 0), (1, 1)]
+    # the limit never admits invalid pairs
+    assert A.solve(sim, np.array([[False, False], [False, True]]), cost_limit=5.0) == [(1, 1)]
+
+
+def test_default_preset_embedding_rules_and_validation():
+    p = load_tracker_config("default").car
+    assert (p.emb_max_dist, p.emb_close, p.emb_cost_limit, p.reid_keep_alive) == (2.0, 2.0, 2.5, 60)
+    assert p.reid_keep_alive > p.keep_alive
+    with pytest.raises(ValueError, match="reid_keep_alive"):
+        load_tracker_config("default", {"car": {"emb_close": 0.0}})
+    with pytest.raises(ValueError, match="emb_cost_limit"):
+        load_tracker_config("pointtrack", {"car": {"emb_cost_limit": -1.0}})

@@ -146,11 +146,15 @@ def similarity(p, iou: np.ndarray, emb_dist: np.ndarray | None, centre_dist_norm
     return sim
 
 
-def solve(sim: np.ndarray, valid: np.ndarray) -> list[tuple[int, int]]:
+def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[tuple[int, int]]:
     """Hungarian assignment maximising total similarity over valid pairs only.
 
     Invalid pairs get a prohibitive cost and are dropped after the assignment (as PointTrack
-    does), so the result never contains one. Deterministic for equal inputs.
+    does), so the result never contains one. cost_limit > 0: each row and column may also stay
+    unmatched at cost cost_limit / 2 (ByteTrack's extended cost matrix), so a pair is taken
+    only where its cost -sim helps the total against leaving both unmatched (cost_limit):
+    one new object cannot push a chain of others onto the wrong tracks just to be matched.
+    Deterministic for equal inputs.
     """
     if sim.size == 0 or not valid.any():
         return []
@@ -160,6 +164,17 @@ def solve(sim: np.ndarray, valid: np.ndarray) -> list[tuple[int, int]]:
     s = sim[np.ix_(rows, cols)]
     v = valid[np.ix_(rows, cols)]
     cost = np.where(v, -s, INVALID)
-    r, c = linear_sum_assignment(cost)
+    if cost_limit > 0:
+        n, k = cost.shape
+        big = np.full((n + k, k + n), INVALID)
+        big[:n, :k] = cost
+        big[np.arange(n), k + np.arange(n)] = cost_limit / 2.0
+        big[n + np.arange(k), np.arange(k)] = cost_limit / 2.0
+        big[n:, k:] = 0.0
+        r, c = linear_sum_assignment(big)
+        inner = (r < n) & (c < k)
+        r, c = r[inner], c[inner]
+    else:
+        r, c = linear_sum_assignment(cost)
     keep = v[r, c]
     return [(int(rows[a]), int(cols[b])) for a, b in zip(r[keep], c[keep])]

@@ -17,6 +17,16 @@ taken as 0: the distance term drops out, leaving its constant s * o. A pair is a
 sim > threshold, IoU >= min_iou and (if gate) it passes the centre-of-mass gate:
 |R(C_i) - predicted R(C_j)| <= size_j * (gate_base + gate_growth * (gap - 1)),
 size_j = sqrt(mask area), gap = frames since the track was last seen.
+
+Embedding-aware rules (only when the detections and all of the class's matchable tracks
+have embeddings; geometry-only tracking is unchanged by them): a pair with D > emb_max_dist
+is never a candidate; a "close" pair (D <= emb_close) skips min_iou, the area-ratio gate and
+the centre gate (or gets emb_close_gate times its limit), since appearance already says who
+is who when masks are partial; tracks with an embedding stay matchable for reid_keep_alive
+frames, past keep_alive by close pairs only; and with emb_cost_limit a pair is assigned only
+if its cost -sim is below that limit (else both stay unmatched), so one new object cannot
+push a chain of tracks onto the wrong detections just to be matched (the Hungarian method
+otherwise matches as many pairs as it can).
 """
 
 from __future__ import annotations
@@ -58,6 +68,13 @@ class ClassParams:
     match_score: float = 0.0  # detections below this score are ignored altogether
     min_hits: int = 1  # a new track is reported (and gets an id) after this many hits
     emb_momentum: float = 0.0  # track embedding EMA weight of the old value (0: last only)
+    # embedding-aware rules: used only when the detections and all of the class's matchable
+    # tracks carry embeddings (geometry-only tracking never sees them)
+    emb_max_dist: float = 0.0  # pairs whose embedding distance D exceeds this are never matched (0: off)
+    emb_close: float = 0.0  # a pair with D <= this is "close": skips min_iou and the area-ratio gate (0: off)
+    emb_close_gate: float = 0.0  # close pairs get the centre gate's limit times this (0: no gate for them)
+    emb_cost_limit: float = 0.0  # pairs must cost (-sim) less than this vs both staying unmatched (0: off)
+    reid_keep_alive: int = 0  # tracks with an embedding stay matchable this long, past keep_alive only by close pairs
 
 
 @dataclass
@@ -98,7 +115,16 @@ _PAPER_PED = dict(emb_scale=1.0, emb_offset=0.0, iou_weight=0.54 / 1.3438,
 _DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, gate=True, motion=True, iou_motion=True,
                    velocity_momentum=0.5, emb_momentum=0.8, centre_weight=0.1,
                    gate_base=1.0, gate_growth=0.1, gate_new=2.0, birth_score=0.5, min_hits=1,
-                   keep_alive=8)
+                   keep_alive=8,
+                   # with embeddings (the bundled synthetic embedder: same object ~0.3 apart
+                   # frame to frame, other objects of the class ~2.3, 5th percentile 1.3):
+                   # pairs beyond D = 2 are vetoed, pairs within it skip the gate, min_iou and
+                   # area ratio (partial masks of occluded objects move their centre and area)
+                   # and re-identify tracks unseen up to 60 frames; a pair is taken only if its
+                   # cost -sim is below 2.5 (else both stay unmatched). Tuned on `motskit synth
+                   # --scenario crossing --seed 202` (4 x 80 frames), tested on seed 101.
+                   emb_max_dist=2.0, emb_close=2.0, emb_close_gate=0.0, emb_cost_limit=2.5,
+                   reid_keep_alive=60)
 _DEF_CAR = dict(_DEF_COMMON, iou_weight=0.74 / 1.0091, threshold=0.8166 / 1.0091 - 8.8102,
                 min_iou=0.01, gate_max_area_ratio=0.0)
 _DEF_PED = dict(_DEF_COMMON, iou_weight=0.54 / 1.3438, threshold=0.4799 / 1.3438 - 9.4471,
@@ -169,6 +195,13 @@ def validate(p: ClassParams, where: str) -> None:
         v = getattr(p, k)
         if not 0.0 <= v < 1.0:
             raise ValueError(f"{where}: {k} must be in [0, 1), got {v}")
+    for k in ("emb_max_dist", "emb_close", "emb_close_gate", "emb_cost_limit"):
+        if getattr(p, k) < 0:
+            raise ValueError(f"{where}: {k} must be >= 0, got {getattr(p, k)}")
+    if p.reid_keep_alive < 0:
+        raise ValueError(f"{where}: reid_keep_alive must be >= 0, got {p.reid_keep_alive}")
+    if p.reid_keep_alive > p.keep_alive and p.emb_close <= 0:
+        raise ValueError(f"{where}: reid_keep_alive > keep_alive needs emb_close > 0 (re-identification is by close pairs only)")
     if p.gate and p.gate_base <= 0:
         raise ValueError(f"{where}: gate_base must be > 0 when gate is on")
 

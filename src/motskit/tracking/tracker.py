@@ -82,7 +82,8 @@ class Tracker:
         for c in TRACKED:
             p = cfg.params(c)
             di = np.flatnonzero(dets.classes[sel] == c)  # positions within sel
-            tracks = [tr for tr in self.tracks if tr.cls == c and t - tr.last_frame <= p.keep_alive]
+            horizon = max(p.keep_alive, p.reid_keep_alive) if emb is not None else p.keep_alive
+            tracks = [tr for tr in self.tracks if tr.cls == c and t - tr.last_frame <= horizon]
             matched_d = set()
             if len(di) and tracks:
                 pairs = self._associate(t, p, tracks, di, sel, crops, boxes, areas, centres, emb)
@@ -113,7 +114,8 @@ class Tracker:
             p = cfg.params(tr.cls)
             if tr.track_id < 0 and tr.last_frame < t:
                 continue
-            if t - tr.last_frame < p.keep_alive:
+            life = max(p.keep_alive, p.reid_keep_alive) if tr.embedding is not None else p.keep_alive
+            if t - tr.last_frame < life:
                 alive.append(tr)
         self.tracks = alive
         out_idx = np.flatnonzero(ids >= 0)
@@ -175,32 +177,45 @@ class Tracker:
                 shift = np.round(d).astype(np.int64)
         dc = centres[di]
         dist = np.sqrt(((dc[:, None, :] - pc[None, :, :]) ** 2).sum(-1))
-        valid = np.ones((len(di), m), dtype=bool)
-        if p.gate:
-            base = np.full(m, p.gate_base)
-            if p.gate_new > 0:
-                base[~has_v] = p.gate_new
-            limit = psize * (base + p.gate_growth * (gap - 1))
-            valid &= dist <= limit[None, :]
-        if p.gate_max_area_ratio > 0:
-            ta = np.array([tr.area for tr in tracks], dtype=np.float64)
-            r = areas[di][:, None] / ta[None, :]
-            valid &= (r <= p.gate_max_area_ratio) & (r >= 1.0 / p.gate_max_area_ratio)
-        tb = np.array([tr.box for tr in tracks], dtype=np.int64).reshape(m, 4)
-        ta_i = np.array([tr.area for tr in tracks], dtype=np.int64)
-        iou = A.pairwise_iou([crops[k] for k in di], boxes[di], areas[di],
-                             [tr.crop for tr in tracks], tb, ta_i, shift, candidates=valid)
         dists = None
         if emb is not None:
             tem = [tr.embedding for tr in tracks]
             if all(e is not None for e in tem):
                 dists = A.embedding_distance(emb[sel[di]], np.stack(tem))
+        # embedding-aware rules (module docstring of motskit.tracking.config): far pairs are
+        # vetoed, close pairs skip min_iou / area ratio and get a wider (or no) gate, and
+        # tracks past keep_alive (kept up to reid_keep_alive) are matched by close pairs only
+        close = np.zeros((len(di), m), dtype=bool)
+        valid = np.ones((len(di), m), dtype=bool)
+        if dists is not None:
+            if p.emb_close > 0:
+                close = dists <= p.emb_close
+            if p.emb_max_dist > 0:
+                valid &= dists <= p.emb_max_dist
+        valid &= close | (gap <= p.keep_alive)[None, :]
+        if p.gate:
+            base = np.full(m, p.gate_base)
+            if p.gate_new > 0:
+                base[~has_v] = p.gate_new
+            limit = psize * (base + p.gate_growth * (gap - 1))
+            inside = dist <= limit[None, :]
+            if close.any():
+                inside |= close & ((dist <= p.emb_close_gate * limit[None, :]) if p.emb_close_gate > 0 else True)
+            valid &= inside
+        if p.gate_max_area_ratio > 0:
+            ta = np.array([tr.area for tr in tracks], dtype=np.float64)
+            r = areas[di][:, None] / ta[None, :]
+            valid &= (r <= p.gate_max_area_ratio) & (r >= 1.0 / p.gate_max_area_ratio) | close
+        tb = np.array([tr.box for tr in tracks], dtype=np.int64).reshape(m, 4)
+        ta_i = np.array([tr.area for tr in tracks], dtype=np.int64)
+        iou = A.pairwise_iou([crops[k] for k in di], boxes[di], areas[di],
+                             [tr.crop for tr in tracks], tb, ta_i, shift, candidates=valid)
         sim = A.similarity(p, iou, dists, dist / np.maximum(psize, 1.0)[None, :])
         valid &= sim > p.threshold
         if p.min_iou > 0:
             need = np.ones(m, dtype=bool) if p.min_iou_max_gap <= 0 else gap <= p.min_iou_max_gap
-            valid &= (iou >= p.min_iou) | ~need[None, :]
-        return A.solve(sim, valid)
+            valid &= (iou >= p.min_iou) | ~need[None, :] | close
+        return A.solve(sim, valid, p.emb_cost_limit if dists is not None else 0.0)
 
     @staticmethod
     def _subset(dets: Detections, idx: np.ndarray) -> Detections:
