@@ -69,7 +69,12 @@ def main() -> None:
     timer = StageTimer(dev)
     ref_ms, n_obj = [], []
     with torch.inference_mode():
-        seg.predict([images[0]])  # warm-up
+        # Warm-up: the first call of each stage pays one-time allocation and kernel selection.
+        seg.predict([images[0]])
+        d0 = gt.frame(0).select(gt.frame(0).classes != IGNORE)
+        for _ in range(2):
+            embedder.embed_clouds(embedder.point_clouds(images[0], d0))
+        embedder.reset(0)
         for t, img in enumerate(images):
             t0 = timer.start()
             seg.predict([img])
