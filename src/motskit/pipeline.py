@@ -184,12 +184,19 @@ def track_one(pipe: MOTSPipeline, source, out_txt: Path, video_out: Path | None 
             if video_out is not None:
                 if writer is None:
                     tmp_video = video_out.with_name(video_out.stem + ".partial" + video_out.suffix)
-                    writer = cv2.VideoWriter(str(tmp_video), cv2.VideoWriter_fourcc(*"mp4v"), 10,
-                                             (img.shape[1], img.shape[0]))
-                writer.write(draw_tracks(img, tracks))
-    finally:
+                    # mp4v needs even sizes; pad (never crop) odd ones, e.g. KITTI's 375 rows.
+                    vh, vw = img.shape[0] + img.shape[0] % 2, img.shape[1] + img.shape[1] % 2
+                    writer = cv2.VideoWriter(str(tmp_video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (vw, vh))
+                frame = draw_tracks(img, tracks)
+                writer.write(cv2.copyMakeBorder(frame, 0, vh - frame.shape[0], 0, vw - frame.shape[1],
+                                                cv2.BORDER_CONSTANT))
+    except BaseException:
         if writer is not None:
             writer.release()
+            tmp_video.unlink(missing_ok=True)  # no partial overlay left behind as if complete
+        raise
+    if writer is not None:
+        writer.release()
     km.write_txt(out_txt, frames)
     if tmp_video is not None:
         os.replace(tmp_video, video_out)
