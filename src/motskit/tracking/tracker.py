@@ -5,7 +5,10 @@ active tracks with the Hungarian method on the similarity described in
 `motskit.tracking.config`, restricted to candidate pairs (threshold, minimum IoU and the
 centre-of-mass gate around a constant-velocity prediction). Matched tracks take the
 detection's mask, centre and (EMA of) embedding; unmatched detections with enough score
-start tracks; unmatched tracks stay matchable for `keep_alive` frames. Class 10 is never
+start tracks; unmatched tracks stay matchable for `keep_alive` frames. With embeddings on
+both sides, the embedding-aware rules of `motskit.tracking.config` apply (distance veto,
+close pairs free of the geometric gates, re-identification up to `reid_keep_alive`, a cost
+limit on the assignment); without them nothing changes. Class 10 is never
 tracked. Everything is deterministic: no randomness, stable orders.
 """
 
