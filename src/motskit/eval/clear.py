@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from motskit.eval.mots_metrics import EPS, MATCH_THRESHOLD, ClassSeqData
+from motskit.eval.mots_metrics import ClassSeqData, EPS, MATCH_THRESHOLD, average_classes
 
 INTEGER_FIELDS = ("CLR_TP", "CLR_FN", "CLR_FP", "IDSW", "MT", "PT", "ML", "Frag", "CLR_Frames")
 FLOAT_FIELDS = ("MOTA", "MOTP", "MODA", "CLR_Re", "CLR_Pr", "MTR", "PTR", "MLR", "sMOTA", "MOTP_sum")
@@ -107,8 +107,4 @@ def combine_sequences(all_res: list[dict]) -> dict:
 
 
 def combine_classes(cls_res: list[dict]) -> dict:
-    """TrackEval's class-averaged combination: integer fields summed, ratios averaged."""
-    res = {f: sum(r[f] for r in cls_res) for f in INTEGER_FIELDS}
-    for f in FLOAT_FIELDS:
-        res[f] = float(np.mean([r[f] for r in cls_res], axis=0))
-    return res
+    return average_classes(cls_res, INTEGER_FIELDS, FLOAT_FIELDS)

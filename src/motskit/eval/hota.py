@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from motskit.eval.mots_metrics import EPS, ClassSeqData
+from motskit.eval.mots_metrics import ClassSeqData, EPS, average_classes
 
 ALPHAS = np.arange(0.05, 0.99, 0.05)
 N_ALPHA = len(ALPHAS)
@@ -131,8 +131,4 @@ def combine_sequences(all_res: list[dict]) -> dict:
 
 
 def combine_classes(cls_res: list[dict]) -> dict:
-    """TrackEval's class-averaged combination: counts summed, other fields averaged."""
-    res = {f: sum(r[f] for r in cls_res) for f in INTEGER_ARRAY_FIELDS}
-    for f in FLOAT_FIELDS + FLOAT_ARRAY_FIELDS:
-        res[f] = np.mean([r[f] for r in cls_res], axis=0)
-    return res
+    return average_classes(cls_res, INTEGER_ARRAY_FIELDS, FLOAT_FIELDS + FLOAT_ARRAY_FIELDS, scalar=False)

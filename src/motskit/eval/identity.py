@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from motskit.eval.mots_metrics import MATCH_THRESHOLD, ClassSeqData
+from motskit.eval.mots_metrics import ClassSeqData, MATCH_THRESHOLD, average_classes
 
 INTEGER_FIELDS = ("IDTP", "IDFN", "IDFP")
 FLOAT_FIELDS = ("IDF1", "IDR", "IDP")
@@ -67,7 +67,4 @@ def combine_sequences(all_res: list[dict]) -> dict:
 
 
 def combine_classes(cls_res: list[dict]) -> dict:
-    res = {f: sum(r[f] for r in cls_res) for f in INTEGER_FIELDS}
-    for f in FLOAT_FIELDS:
-        res[f] = float(np.mean([r[f] for r in cls_res], axis=0))
-    return res
+    return average_classes(cls_res, INTEGER_FIELDS, FLOAT_FIELDS)

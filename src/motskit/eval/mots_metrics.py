@@ -29,6 +29,15 @@ EPS = float(np.finfo("float").eps)
 MATCH_THRESHOLD = 0.5
 
 
+def average_classes(cls_res: list[dict], summed, averaged, scalar: bool = True) -> dict:
+    """TrackEval's class-averaged combination: count fields summed, the others averaged."""
+    res = {f: sum(r[f] for r in cls_res) for f in summed}
+    for f in averaged:
+        m = np.mean([r[f] for r in cls_res], axis=0)
+        res[f] = float(m) if scalar else m
+    return res
+
+
 @dataclass
 class ClassSeqData:
     """One class of one sequence after preprocessing (TrackEval's `data` dict).
