@@ -9,7 +9,13 @@
 # Evaluate on the held-out sequences:
 #   motskit eval-seg --weights src/motskit/weights/solov2_tiny_synth.pt --data synth640 --split val
 #
-# Result (measured): 1890 iterations (7 epochs) in 1587 s = 26.5 min wall clock; final loss
+# Result of the committed checkpoint (measured, 2026-12-12 15:19 UTC, this recipe as written,
+# machine otherwise idle, 2 torch threads + 1 loader worker): 4860 iterations (18 epochs) in
+# 1643 s = 27.4 min; final loss 0.87 (focal 0.15, dice 0.24). `motskit eval-seg --split val`:
+# AP50 0.365 (car 0.430, pedestrian 0.301), AP 0.140, AP75 0.092 -- still short of 0.7.
+#
+# Earlier run (the first bundled checkpoint; 7 epochs, lr step at 5, 1 thread, on a machine
+# shared by several training jobs): 1890 iterations (7 epochs) in 1587 s = 26.5 min wall clock; final loss
 # 1.05 (focal 0.19, dice 0.29). Mask AP on the 6 held-out val sequences (180 frames, 2367
 # GT masks): AP50 0.257 (car 0.325, pedestrian 0.189), AP 0.089, AP75 0.054 -- well short
 # of the 0.7 target. Recall at IoU 0.5 by object size sqrt(box area): <12 px 0.02, 12-20
@@ -47,19 +53,19 @@ augment:
 train_split: train
 frame_stride: 1
 num_workers: 1         # data + targets in one worker process, overlapping the step
-epochs: 7
+epochs: 18
 batch_size: 2
 lr: 0.01
 momentum: 0.9
 weight_decay: 0.0001
 warmup_iters: 100
 warmup_ratio: 0.01
-lr_steps: [5]
+lr_steps: [14]
 lr_gamma: 0.1
 grad_clip: 35.0
 amp: true
 cpu_bf16: true
 seed: 0
 log_every: 10
-num_threads: 1
-max_minutes: 29.5
+num_threads: 2
+max_minutes: 28.0
