@@ -89,18 +89,33 @@ def random_frame(seed, n=9, H=60, W=90, overlap=True):
 
 @pytest.mark.parametrize("seed,aware,norm", [(0, True, "image"), (1, False, "kitti"), (2, True, "image")])
 def test_batched_equals_reference(seed, aware, norm):
+    """The batched sampler's points, given to the numpy reference (which turns them into
+    ranks in its own pixel lists, so every point must be on them), give the same features;
+    and those ranks injected into the batched builder give the same points again."""
     img, m, cls = random_frame(seed)
     cfg = PointCloudConfig(n_fg=64, n_env=32, class_aware=aware, box_norm=norm)
     g = torch.Generator().manual_seed(seed)
-    pc = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg, g)
-    fg, env, box = point_clouds_ref(img, m, cls, cfg, pc.fg_idx.numpy(), pc.env_idx.numpy())
+    args = (torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg)
+    pc = build_point_clouds(*args, g)
+    fg, env, box = point_clouds_ref(img, m, cls, cfg, fg_pix=pc.fg_pix.numpy(), env_pix=pc.env_pix.numpy())
     np.testing.assert_allclose(pc.fg.numpy(), fg, atol=1e-6, rtol=0)
     np.testing.assert_allclose(pc.env.numpy(), env, atol=1e-6, rtol=0)
     np.testing.assert_allclose(pc.box.numpy(), box, atol=1e-5, rtol=0)
-    for i in range(len(m)):
-        r = point_cloud_ref(img, m, cls, i, cfg, pc.fg_idx[i].numpy(), pc.env_idx[i].numpy())
+    ranks = [point_cloud_ref(img, m, cls, i, cfg, fg_pix=pc.fg_pix[i].numpy(), env_pix=pc.env_pix[i].numpy())
+             for i in range(len(m))]
+    for i, r in enumerate(ranks):
         np.testing.assert_allclose(pc.centres[i].numpy(), r["centre"], atol=1e-9)
         assert pc.fg_count[i] == m[i].sum()
+    exact = build_point_clouds(*args, fg_idx=torch.from_numpy(np.stack([r["fg_idx"] for r in ranks])),
+                               env_idx=torch.from_numpy(np.stack([r["env_idx"] for r in ranks])))
+    assert torch.equal(exact.fg_pix, pc.fg_pix) and torch.equal(exact.env_pix[pc.env_count > 0], pc.env_pix[pc.env_count > 0])
+    for name in ("fg", "env", "box", "centres", "fg_count", "env_count"):
+        torch.testing.assert_close(getattr(exact, name), getattr(pc, name), atol=0, rtol=0)
+    # ranks drawn for the exact path give the reference's features too
+    ex = build_point_clouds(*args, fg_idx=sample_ranks(pc.fg_count, 64, g), env_idx=sample_ranks(pc.env_count, 32, g))
+    fg, env, _ = point_clouds_ref(img, m, cls, cfg, ex.fg_idx.numpy(), ex.env_idx.numpy())
+    np.testing.assert_allclose(ex.fg.numpy(), fg, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(ex.env.numpy(), env, atol=1e-6, rtol=0)
 
 
 def test_boxes_given_and_select_match_full_run():
@@ -110,10 +125,48 @@ def test_boxes_given_and_select_match_full_run():
     full = build_point_clouds(it, mt, ct, cfg, torch.Generator().manual_seed(0))
     from motskit.data.masks import mask_boxes
     boxes = torch.from_numpy(mask_boxes(m).astype(np.int64))
+    # the same seed with the boxes given samples the same points
+    given = build_point_clouds(it, mt, ct, cfg, torch.Generator().manual_seed(0), boxes=boxes)
+    assert torch.equal(given.fg_pix, full.fg_pix) and torch.equal(given.env_pix, full.env_pix)
     sel = torch.tensor([4, 1])
-    sub = build_point_clouds(it, mt, ct, cfg, select=sel, boxes=boxes, fg_idx=full.fg_idx[sel], env_idx=full.env_idx[sel])
-    for name in ("fg", "env", "box"):
+    sub = build_point_clouds(it, mt, ct, cfg, select=sel, boxes=boxes, fg_pix=full.fg_pix[sel], env_pix=full.env_pix[sel])
+    for name in ("fg", "env", "box", "centres"):
         torch.testing.assert_close(getattr(sub, name), getattr(full, name)[sel], atol=0, rtol=0)
+
+
+def _hist_test(pix, allowed, n):
+    """pix: samples; allowed: the pixel list; uniform within 5 binomial sigmas, nothing else."""
+    assert np.isin(pix, allowed).all()
+    hist = np.array([(pix == a).sum() for a in allowed])
+    p = 1 / len(allowed)
+    assert np.all(np.abs(hist - n * p) < 5 * np.sqrt(n * p * (1 - p)) + 1), hist
+
+
+def test_acceptance_sampling_is_uniform_over_the_pixel_lists():
+    """Sampling with replacement from the mask pixels / the grown box minus the mask: every
+    pixel equally often (binomial bounds), incl. the exact fallback for masks that cover a
+    tiny part of their box and environments that are a tiny part of the grown box."""
+    H, W = 40, 50
+    img = np.zeros((H, W, 3), np.uint8)
+    m = np.zeros((3, H, W), bool)
+    m[0, 10:13, 20:22] = True  # 6 px in a 3x2 box (fill 1), grown by 0 rows/cols
+    m[0, 12, 23] = True  # -> box 3x4, fill 7/12
+    m[1, 0, 0] = m[1, 30, 30] = True  # 2 px in a 31x31 box: acceptance 2/961 -> exact lists
+    m[2, 15:40, 35:50] = True  # touches the corner: grown box clipped, env = 5 x 15 + ... px
+    m[2, 39, 49] = True
+    cfg = PointCloudConfig(n_fg=20000, n_env=20000)
+    pc = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.tensor([1, 2, 1]), cfg,
+                            torch.Generator().manual_seed(3))
+    flat = np.arange(H * W).reshape(H, W)
+    for i in range(3):
+        ys, xs = np.nonzero(m[i])
+        y0, y1, x0, x1 = ys.min(), ys.max(), xs.min(), xs.max()
+        gy, gx = int(0.2 * (y1 - y0 + 1)), int(0.2 * (x1 - x0 + 1))
+        sl = slice(max(y0 - gy, 0), min(y1 + gy, H - 1) + 1), slice(max(x0 - gx, 0), min(x1 + gx, W - 1) + 1)
+        _hist_test(pc.fg_pix[i].numpy(), flat[m[i]], cfg.n_fg)
+        env = flat[sl][~m[i][sl]]
+        assert pc.env_count[i] == len(env)
+        _hist_test(pc.env_pix[i].numpy(), env, cfg.n_env)
 
 
 def test_points_lie_on_mask_and_environment():
@@ -139,12 +192,13 @@ def test_seeded_generator_reproducible():
     a = build_point_clouds(*args, torch.Generator().manual_seed(7))
     b = build_point_clouds(*args, torch.Generator().manual_seed(7))
     c = build_point_clouds(*args, torch.Generator().manual_seed(8))
-    assert torch.equal(a.fg, b.fg) and torch.equal(a.env, b.env)
-    assert not torch.equal(a.fg_idx, c.fg_idx)
+    assert torch.equal(a.fg, b.fg) and torch.equal(a.env, b.env) and torch.equal(a.fg_pix, b.fg_pix)
+    assert not torch.equal(a.fg_pix, c.fg_pix)
     # training jitter is seeded too and only touches the offsets
     ta = build_point_clouds(*args, torch.Generator().manual_seed(7), train=True)
     tb = build_point_clouds(*args, torch.Generator().manual_seed(7), train=True)
     assert torch.equal(ta.fg, tb.fg)
+    assert torch.equal(ta.fg[..., :3], a.fg[..., :3]) and not torch.equal(ta.fg[..., 3:], a.fg[..., 3:])
 
 
 def test_sample_ranks_uniform_and_in_range():
@@ -168,7 +222,7 @@ def test_empty_environment_and_empty_mask_are_zero():
     assert torch.count_nonzero(pc.env) == 0
     assert torch.count_nonzero(pc.fg[1]) == 0 and torch.count_nonzero(pc.box[1]) == 0
     np.testing.assert_allclose(pc.fg[0, :, :3].numpy(), 50 / 255, atol=1e-7)
-    ref = point_cloud_ref(img, m, np.array([1, 1]), 0, cfg, pc.fg_idx[0].numpy(), pc.env_idx[0].numpy())
+    ref = point_cloud_ref(img, m, np.array([1, 1]), 0, cfg, fg_pix=pc.fg_pix[0].numpy())
     np.testing.assert_allclose(pc.fg[0].numpy(), ref["fg"], atol=1e-6)
     assert not ref["env"].any()
 
@@ -183,6 +237,14 @@ def test_bad_input_errors():
     with pytest.raises(ValueError, match="beyond"):
         build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
                            fg_idx=torch.full((len(m), 4), 10**6), env_idx=torch.zeros((len(m), 4), dtype=torch.long))
+    pc = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
+                            torch.Generator().manual_seed(0))
+    with pytest.raises(ValueError, match="not on the objects"):  # environment points as foreground
+        build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
+                           fg_pix=pc.env_pix, env_pix=pc.env_pix)
+    with pytest.raises(ValueError, match="outside the image"):
+        build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
+                           fg_pix=pc.fg_pix + 10**7, env_pix=pc.env_pix)
 
 
 def test_crops_give_the_frame_features():
@@ -192,8 +254,11 @@ def test_crops_give_the_frame_features():
         cfg = PointCloudConfig(n_fg=16, n_env=8, class_aware=aware)
         which = [i for i in range(len(m)) if cls[i] != 10]
         crops = extract_crops(img, m, cls, which, cfg.grow)
-        full = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
-                                  torch.Generator().manual_seed(0))
+        args = (torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg)
+        counts = build_point_clouds(*args, torch.Generator().manual_seed(0))
+        g = torch.Generator().manual_seed(1)
+        full = build_point_clouds(*args, fg_idx=sample_ranks(counts.fg_count, 16, g),
+                                  env_idx=sample_ranks(counts.env_count, 8, g))
         sel = torch.tensor(which)
         sampled = crop_point_clouds([crops[i] for i in which], cfg, torch.Generator().manual_seed(0))
         assert torch.equal(sampled.fg_count, full.fg_count[sel]) and torch.equal(sampled.env_count, full.env_count[sel])
@@ -203,3 +268,4 @@ def test_crops_give_the_frame_features():
         torch.testing.assert_close(pc.box, full.box[sel], atol=1e-5, rtol=0)
         torch.testing.assert_close(pc.centres, full.centres[sel], atol=1e-9, rtol=0)
         assert torch.equal(pc.boxes, full.boxes[sel])
+        assert torch.equal(pc.fg_pix, full.fg_pix[sel]) and torch.equal(pc.env_pix, full.env_pix[sel])

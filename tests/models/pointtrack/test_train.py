@@ -103,3 +103,34 @@ def test_ddp_two_gloo_processes(tiny_root, tmp_path):
     assert rec["world_size"] == 2
     ck = read_checkpoint(tmp_path / "ddp" / "last.pt")
     assert ck["epoch"] == 0 and ck["metrics"]["steps"] == 2
+
+
+def test_distance_stats_hand_computed():
+    from motskit.models.pointtrack.train import distance_stats
+
+    e = lambda *v: np.array(v, dtype=np.float32)  # noqa: E731
+    rec = [("a", 0, 1, 1, e(0, 0)), ("a", 0, 2, 1, e(3, 0)), ("a", 0, 5, 2, e(9, 9)),
+           ("a", 1, 1, 1, e(0, 1)), ("a", 1, 2, 1, e(3, 4)), ("a", 1, 5, 2, e(9, 9)),
+           ("b", 2, 1, 1, e(100, 100))]  # another sequence, no next frame: no pairs
+    st = distance_stats(rec, quantiles=(0.0, 0.5, 1.0))
+    # same id: car 1 -> 1, car 2 -> 2, ped 5 -> 5; other id (same class only): car 1 vs 2 both ways
+    assert st["same_id"] == {"pairs": 3, "q": [0.0, 1.0, 4.0]}
+    assert st["other_id"]["pairs"] == 2
+    np.testing.assert_allclose(st["other_id"]["q"], [np.hypot(3, 1), (np.hypot(3, 1) + 5) / 2, 5.0], atol=1e-4)
+
+
+def test_time_cap_covers_validation(tiny_root, tmp_path):
+    """A cap already spent: one step, the validation is abandoned at the deadline, the run
+    ends after epoch 1 with a checkpoint (whose validation is None) and a log row."""
+    out = tmp_path / "cap"
+    res = train(tiny_root, out, cfg(epochs=5, max_minutes=1e-9), progress=False, log=lambda *a: None)
+    assert res["epochs"] == 1
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    assert len(rows) == 1 and rows[0]["steps"] == "1" and rows[0]["val_IDS"] == "" and rows[0]["val_IDS_geometry"] != ""
+    ck = read_checkpoint(out / "best.pt")
+    assert ck["validation"] is None and ck["distance_stats"] is None
+    # without a cap the validation stores the distance scale of the GT ids
+    full = train(tiny_root, tmp_path / "nocap", cfg(epochs=1), progress=False, log=lambda *a: None)
+    ck = read_checkpoint(tmp_path / "nocap" / "last.pt")
+    assert full["epochs"] == 1 and ck["distance_stats"]["same_id"]["pairs"] > 0
+    assert ck["distance_stats"] == ck["validation"]["distances"]

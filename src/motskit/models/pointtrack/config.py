@@ -105,7 +105,7 @@ class TrainConfig:
     gamma: float = 0.1
     epochs: int = 35
     steps_per_epoch: int = 500
-    max_minutes: float = 0.0  # stop (after validating) once this much wall time is used; 0: off
+    max_minutes: float = 0.0  # wall-clock cap of the whole run incl. loading and validations (see train); 0: off
     seed: int = 0
     threads: int = 0  # torch threads per process (0: leave torch's default)
     tracker: str = "default"  # tracker preset or YAML used by validation

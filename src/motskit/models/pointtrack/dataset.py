@@ -91,6 +91,9 @@ def crop_point_clouds(crops: list[Crop], cfg: PointCloudConfig, generator: torch
     cy = sp["cy"].to(torch.float32)[:, None]
     cx = sp["cx"].to(torch.float32)[:, None]
 
+    org = torch.tensor([c.origin for c in crops], dtype=torch.int64, device=dev)
+    img_w = torch.tensor([c.image_size[1] for c in crops], dtype=torch.int64, device=dev)
+
     def feats(pos, count):
         p = torch.where(count[:, None] > 0, pos, seg_start[:, None])
         loc = p - seg_start[:, None]
@@ -99,10 +102,11 @@ def crop_point_clouds(crops: list[Crop], cfg: PointCloudConfig, generator: torch
         out[..., :3] = img[p].to(torch.float32) / 255.0
         out[..., 3] = (r.to(torch.float32) - cy) / cfg.offset_scale
         out[..., 4] = ((loc - r * cw[:, None]).to(torch.float32) - cx) / cfg.offset_scale
-        return out * (count > 0)[:, None, None], p
+        pix = (org[:, :1] + r) * img_w[:, None] + org[:, 1:] + loc - r * cw[:, None]  # image y * W + x
+        return out * (count > 0)[:, None, None], p, pix
 
-    fg, _ = feats(sp["fp"], sp["fg_count"])
-    env5, ep = feats(sp["ep"], sp["env_count"])
+    fg, _, fpix = feats(sp["fp"], sp["fg_count"])
+    env5, ep, epix = feats(sp["ep"], sp["env_count"])
     if cfg.class_aware:
         lut = [LABEL_BACKGROUND, LABEL_BACKGROUND, LABEL_SAME_CLASS, LABEL_OTHER_CLASS, LABEL_IGNORE]
     else:
@@ -117,7 +121,7 @@ def crop_point_clouds(crops: list[Crop], cfg: PointCloudConfig, generator: torch
     origin = torch.tensor([c.origin for c in crops], dtype=torch.float64, device=dev)
     cyx = torch.stack([sp["cy"], sp["cx"]], 1) + origin
     return PointClouds(fg, env, box_code(boxes, sizes, cfg), sp["fg_idx"], sp["env_idx"], sp["fg_count"],
-                       sp["env_count"], boxes, cyx)
+                       sp["env_count"], boxes, cyx, fpix, epix)
 
 
 class TrackData:

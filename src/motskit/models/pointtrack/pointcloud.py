@@ -12,12 +12,17 @@ minus the mask; features
 Colour order is BGR (what OpenCV reads, as PointTrack). An object without environment
 pixels gets all-zero environment features (as PointTrack); an empty mask all zeros.
 
-Sampling draws, per object, uniform *ranks* into its pixel lists (`sample_ranks`: segment
-counts times a seeded torch.rand, floored); the lists are the object's mask pixels and
-its environment pixels in row-major image order. Ranks can be injected (`fg_idx`,
-`env_idx`), which is how tests compare against the numpy reference object by object.
-Everything after the box computation works on the padded crops (K, Hc, Wc) only, so the
-cost scales with the crop area, not with N x H x W.
+Sampling (`_accept_sample`): candidates uniform in the object's tight box (foreground) or
+grown box (environment), read from the mask at those pixels, the first n accepted kept.
+Accepted candidates are i.i.d. uniform over the mask (resp. box minus mask) pixels, the
+distribution of sampling with replacement from the pixel lists; objects whose acceptance
+rate is tiny are sampled exactly from their pixel list instead. No full-frame pass per
+object: counts and centres of mass come from reductions over the tight box only, boxes from
+the caller (e.g. the RLEs) or from one pass over all masks, environment categories from
+the other masks at the sampled pixels. Samples are returned as flat pixel positions
+(`fg_pix`, `env_pix`: y * W + x) and can be injected back; ranks into the row-major pixel
+lists (`fg_idx`, `env_idx`, as the numpy reference takes them) can be injected too, which
+samples nothing (`sample_ranks`) and is how the tests compare object by object.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from torch.nn.utils.rnn import pad_sequence
 
 from motskit.data.classes import IGNORE
 from motskit.models.pointtrack.config import (
@@ -41,17 +47,19 @@ from motskit.models.pointtrack.config import (
 
 @dataclass
 class PointClouds:
-    """Features of K objects plus what produced them (ranks, counts, boxes, centres)."""
+    """Features of K objects plus what produced them (samples, counts, boxes, centres)."""
 
     fg: torch.Tensor  # (K, n_fg, 5) float32
     env: torch.Tensor  # (K, n_env, 8) float32
     box: torch.Tensor  # (K, box_dim) float32
-    fg_idx: torch.Tensor  # (K, n_fg) int64 ranks into the mask pixel list
-    env_idx: torch.Tensor  # (K, n_env) int64 ranks into the environment pixel list
+    fg_idx: torch.Tensor  # (K, n_fg) int64 ranks into the mask pixel list (-1: not known)
+    env_idx: torch.Tensor  # (K, n_env) int64 ranks into the environment pixel list (-1: not known)
     fg_count: torch.Tensor  # (K,) mask pixels
     env_count: torch.Tensor  # (K,) environment pixels
     boxes: torch.Tensor  # (K, 4) tight boxes (x0, y0, x1, y1), exclusive upper bound
     centres: torch.Tensor  # (K, 2) centre of mass (row, col), float64
+    fg_pix: torch.Tensor  # (K, n_fg) int64 flat pixel positions y * W + x of the points
+    env_pix: torch.Tensor  # (K, n_env) int64
 
     def __len__(self) -> int:
         return self.fg.shape[0]
@@ -112,14 +120,18 @@ def build_point_clouds(
     env_idx: torch.Tensor | None = None,
     train: bool = False,
     boxes: torch.Tensor | None = None,
+    fg_pix: torch.Tensor | None = None,
+    env_pix: torch.Tensor | None = None,
 ) -> PointClouds:
     """Point clouds of objects `select` (default: all) of one frame.
 
     image: (H, W, 3) uint8 or float (0..255) BGR, on the device. masks: (M, H, W) bool, all
     instances of the frame (they define the environment labels). classes: (M,) KITTI MOTS
-    class ids. generator: seeds the ranks (and the training jitter). fg_idx / env_idx:
-    injected ranks (K, n_fg) / (K, n_env) instead of sampling. boxes: (M, 4) tight boxes
-    (x0, y0, x1, y1), exclusive, of all masks if known (saves a pass over the masks).
+    class ids. generator: seeds the sampling (and the training jitter). boxes: (M, 4) tight
+    boxes (x0, y0, x1, y1), exclusive, of all masks if known (e.g. from the RLEs; saves the
+    pass over the masks). Injected samples instead of sampling: fg_pix / env_pix (K, n) flat
+    pixel positions y * W + x (checked to lie on the mask / environment), or fg_idx /
+    env_idx (K, n) ranks into the pixel lists (the other one is drawn by `sample_ranks`).
     """
     dev = masks.device
     if masks.dim() != 3 or image.shape[:2] != masks.shape[1:] or image.dim() != 3 or image.shape[2] != 3:
@@ -132,50 +144,60 @@ def build_point_clouds(
     k = len(sel)
     u8 = masks.view(torch.uint8) if masks.dtype == torch.bool else (masks != 0).view(torch.uint8)
 
-    # tight boxes of all M masks: given (e.g. from the RLEs), or from the masks
-    if boxes is None:
-        boxes = mask_boxes(u8)
-    boxes = torch.as_tensor(boxes, device=dev).to(torch.int64).reshape(m_all, 4)
+    # tight boxes of all M masks: given (e.g. from the RLEs), or from one pass over the masks
+    boxes = mask_boxes(u8) if boxes is None else torch.as_tensor(boxes, device=dev).to(torch.int64).reshape(m_all, 4)
     mb = boxes
     tb = boxes[sel]
     nonempty = (tb[:, 2] > tb[:, 0]) & (tb[:, 3] > tb[:, 1])
     x0 = torch.where(nonempty, tb[:, 0], 0); y0 = torch.where(nonempty, tb[:, 1], 0)
     x1 = torch.where(nonempty, tb[:, 2] - 1, 0); y1 = torch.where(nonempty, tb[:, 3] - 1, 0)  # inclusive
-    bh = y1 - y0 + 1
+    bh = (y1 - y0 + 1) * nonempty
     bw = x1 - x0 + 1
     gy = (cfg.grow * bh.to(torch.float64)).floor().to(torch.int64)
     gx = (cfg.grow * bw.to(torch.float64)).floor().to(torch.int64)
     cy0 = (y0 - gy).clamp(min=0); cy1 = (y1 + gy).clamp(max=H - 1)
     cx0 = (x0 - gx).clamp(min=0); cx1 = (x1 + gx).clamp(max=W - 1)
     ch = (cy1 - cy0 + 1) * nonempty
-    cw = (cx1 - cx0 + 1) * nonempty + ~nonempty  # width 1 keeps the divisions defined
+    cw = cx1 - cx0 + 1
 
-    # ragged crops of the objects' own masks, concatenated row-major into one flat buffer
-    # (one slice copy per object: the data copied is only the crops)
-    area = ch * cw
-    seg_end = torch.cumsum(area, 0)
-    seg_start = seg_end - area
-    bx = torch.stack([sel, cy0, cy0 + ch, cx0, cx0 + cw, seg_start, nonempty], 1).tolist()
-    buf = u8.new_empty(int(seg_end[-1]) if k else 0)
-    for j, a, b, c, d, o, ok in bx:
-        if ok:
-            buf[o:o + (b - a) * (d - c)].view(b - a, d - c).copy_(u8[j, a:b, c:d])
-    sp = _sample_segments(buf, seg_start, area, ch, cw, cfg, generator, fg_idx, env_idx)
-    fg_count, env_count, fp, ep, fg_idx, env_idx = sp["fg_count"], sp["env_count"], sp["fp"], sp["ep"], sp["fg_idx"], sp["env_idx"]
-    cy = cy0.to(torch.float64) + sp["cy"]
-    cx = cx0.to(torch.float64) + sp["cx"]
-    fy, fx = _rowcol(fp, fg_count, seg_start, cw, cy0, cx0)
-    ey, ex = _rowcol(ep, env_count, seg_start, cw, cy0, cx0)
-    cy32, cx32 = cy.to(torch.float32)[:, None], cx.to(torch.float32)[:, None]
-    fg_feat = _features(image, fy, fx, cy32, cx32, cfg) * (fg_count > 0)[:, None, None]  # (K, n_fg, 5)
-    eflat = ey * W + ex
-    env_feat = _features(image, ey, ex, cy32, cx32, cfg, eflat)  # (K, n_env, 5)
+    # mask pixels and centre of mass from row / column sums over the tight boxes only
+    geo = torch.stack([sel, y0, y0 + bh, x0, x1 + 1], 1).tolist()
+    fg_count, cy, cx = _box_stats(u8, geo, dev)
+    env_count = ch * cw - fg_count
+    injected_ranks = fg_idx is not None or env_idx is not None
+    if injected_ranks:
+        fpix, epix, fg_idx, env_idx = _rank_pixels(u8, sel, cy0, cx0, ch, cw, nonempty, W, cfg, generator,
+                                                   fg_idx, env_idx)
+    elif fg_pix is not None or env_pix is not None:
+        if fg_pix is None or env_pix is None:
+            raise ValueError("inject both fg_pix and env_pix")
+        fpix = torch.as_tensor(fg_pix, device=dev).to(torch.int64)
+        epix = torch.as_tensor(env_pix, device=dev).to(torch.int64)
+        _check_pixels(u8, sel, fpix, epix, (k, cfg.n_fg), (k, cfg.n_env), fg_count, env_count,
+                      cy0, cy1, cx0, cx1, W)
+    else:
+        regions = torch.cat([torch.stack([y0, x0, bh, bw], 1), torch.stack([cy0, cx0, ch, cw], 1)])
+        fpix, epix = _accept_sample(u8, sel, regions, fg_count, env_count, cfg.n_fg, cfg.n_env, generator)
+    if not injected_ranks:
+        fg_idx = torch.full((k, cfg.n_fg), -1, dtype=torch.int64, device=dev)
+        env_idx = torch.full((k, cfg.n_env), -1, dtype=torch.int64, device=dev)
+
+    # features of all points in one gather; offsets to the centre of mass (pixel positions
+    # are exact in float32 below 2^24 = 16.7 M pixels; larger images take float64)
+    nf = cfg.n_fg
+    pix = torch.cat([fpix, epix], 1)
+    col = image.reshape(H * W, 3).index_select(0, pix.reshape(-1)).view(k, -1, 3).to(torch.float32).div_(255.0)
+    ft = torch.float32 if H * W < 2 ** 24 else torch.float64
+    pf = pix.to(ft)
+    py = (pf / W).floor_()
+    px = pf - py * W
+    dy = ((py - cy.to(ft)[:, None]) / cfg.offset_scale).to(torch.float32)[..., None]
+    dx = ((px - cx.to(ft)[:, None]) / cfg.offset_scale).to(torch.float32)[..., None]
 
     # environment category codes: look the sampled pixels up in the other masks whose
     # boxes meet the object's crop; priority same class > other class > ignore > background
-    n_env = cfg.n_env
     meet = ((mb[None, :, 0] <= cx1[:, None]) & (mb[None, :, 2] > cx0[:, None])
-            & (mb[None, :, 1] <= cy1[:, None]) & (mb[None, :, 3] > cy0[:, None]))  # (K, M)
+            & (mb[None, :, 1] <= cy1[:, None]) & (mb[None, :, 3] > cy0[:, None]) & nonempty[:, None])  # (K, M)
     meet[torch.arange(k, device=dev), sel] = False
     pk, pj = meet.nonzero(as_tuple=True)
     own = classes[sel]
@@ -183,13 +205,20 @@ def build_point_clouds(
         prio = torch.where(classes[pj] == own[pk], 3, torch.where(classes[pj] == IGNORE, 1, 2))
     else:
         prio = torch.where(classes[pj] == own[pk], 3, 0)
-    hit = u8.reshape(-1)[eflat[pk] + (pj * (H * W))[:, None]].to(torch.int32) * prio.to(torch.int32)[:, None]
-    best = torch.zeros((k, n_env), dtype=torch.int32, device=dev)  # (K, n_env) best priority
+    best = torch.zeros((k, cfg.n_env), dtype=torch.int64, device=dev)  # (K, n_env) best priority
     if len(pk):
-        best.scatter_reduce_(0, pk[:, None].expand_as(hit), hit, "amax")
-    lut = torch.tensor([LABEL_BACKGROUND, LABEL_IGNORE, LABEL_OTHER_CLASS, LABEL_SAME_CLASS], device=dev)
-    code = _codes(dev)[lut][best.to(torch.int64)]
-    env_feat = torch.cat([env_feat, code], dim=2) * (env_count > 0)[:, None, None]
+        hit = u8.reshape(-1).index_select(0, (epix[pk] + (pj * (H * W))[:, None]).reshape(-1)).view(len(pk), -1)
+        best.scatter_reduce_(0, pk[:, None].expand_as(hit), hit * prio[:, None], "amax")
+    code = _codes(dev)[torch.tensor([LABEL_BACKGROUND, LABEL_IGNORE, LABEL_OTHER_CLASS, LABEL_SAME_CLASS],
+                                    device=dev)][best]
+    fg_feat = torch.cat([col[:, :nf], dy[:, :nf], dx[:, :nf]], 2)
+    env_feat = torch.cat([col[:, nf:], dy[:, nf:], dx[:, nf:], code], 2)
+    # objects without mask / environment pixels: all-zero features (as PointTrack)
+    zero_fg, zero_env = fg_count == 0, env_count <= 0
+    if bool(zero_fg.any()):
+        fg_feat[zero_fg] = 0
+    if bool(zero_env.any()):
+        env_feat[zero_env] = 0
 
     if train and cfg.shift_sigma > 0:
         fg_feat[..., 3:5] += torch.randn(fg_feat[..., 3:5].shape, generator=generator, device=dev) * cfg.shift_sigma
@@ -198,7 +227,126 @@ def build_point_clouds(
     tight = torch.stack([x0, y0, x1 + 1, y1 + 1], dim=1) * nonempty[:, None]
     bcode = box_code(tight, (H, W), cfg) * nonempty[:, None]
     return PointClouds(fg_feat, env_feat, bcode, fg_idx, env_idx, fg_count, env_count, tight,
-                       torch.stack([cy, cx], dim=1))
+                       torch.stack([cy, cx], dim=1), fpix, epix)
+
+
+def _box_stats(u8, geo, dev):
+    """Mask pixels and centre of mass (row, col; float64, exact sums) of objects given as
+    [mask index, row0, row1, col0, col1] (exclusive) lists: two reductions per object over
+    its tight box (nothing outside it is read)."""
+    k = len(geo)
+    if not k:
+        z = torch.zeros(0, dtype=torch.int64, device=dev)
+        return z, z.to(torch.float64), z.to(torch.float64)
+    rows, cols = [], []
+    for j, a, b, c, d in geo:
+        v = u8[j, a:b, c:d]
+        rows.append(v.sum(1, dtype=torch.int32))
+        cols.append(v.sum(0, dtype=torch.int32))
+    g = torch.tensor(geo, dtype=torch.int64, device=dev)
+    rs = pad_sequence(rows, batch_first=True).to(torch.int64)  # (K, max h), zero padded
+    cs = pad_sequence(cols, batch_first=True).to(torch.int64)
+    cnt = rs.sum(1)
+    sy = (rs * torch.arange(rs.shape[1], device=dev)).sum(1) + cnt * g[:, 1]
+    sx = (cs * torch.arange(cs.shape[1], device=dev)).sum(1) + cnt * g[:, 3]
+    n = cnt.clamp(min=1).to(torch.float64)
+    return cnt, sy.to(torch.float64) / n, sx.to(torch.float64) / n
+
+
+# acceptance sampling: objects whose acceptance rate is below this are sampled exactly
+_EXACT_BELOW = 1 / 32
+
+
+def _accept_sample(u8, sel, regions, fg_count, env_count, n_fg, n_env, generator):
+    """Uniform samples with replacement of the mask pixels in each object's tight box and of
+    the non-mask pixels in its grown box -> flat pixel positions (K, n_fg), (K, n_env).
+
+    regions: (2K, 4) (row0, col0, h, w): K tight boxes, then K grown boxes. Candidates are
+    drawn uniformly in a region (one float64 uniform each: the row from u * h, the column
+    from the fraction); the first n whose mask value is the wanted one (1 in the tight box,
+    0 in the grown box) are kept, in rounds until every object has its n. Objects whose
+    acceptance rate is below 1/32 are drawn from their exact pixel list; objects with no
+    such pixel get their region's first pixel (their features are zeroed)."""
+    k = len(sel)
+    fg = _accept_block(u8, sel, regions[:k], fg_count, n_fg, 1, generator)
+    env = _accept_block(u8, sel, regions[k:], env_count, n_env, 0, generator)
+    return fg, env
+
+
+def _accept_block(u8, sel, regions, good, n, want, generator):
+    dev = u8.device
+    k = len(sel)
+    _, H, W = u8.shape
+    flat = u8.reshape(-1)
+    r0, c0, h, w = regions.unbind(1)
+    base = r0 * W + c0
+    p = good.to(torch.float64) / (h * w).clamp(min=1).to(torch.float64)
+    out = base[:, None].repeat(1, n + 1)  # column n: where rejected candidates go
+    exact = (good > 0) & (p < _EXACT_BELOW)
+    filled = (good == 0).to(torch.int64) * n + exact * n  # done from the start: empty or exact
+    flip = 1 - want  # accepted = mask value XOR flip
+    while True:
+        todo = (filled < n).nonzero().reshape(-1)
+        if len(todo) == 0:
+            break
+        every = len(todo) == k
+        ix = slice(None) if every else todo
+        # candidates: ~3 sigma more than the neediest object's expectation, capped at 2.5 n
+        rem = (n - filled[ix]).to(torch.float64)
+        m = int(min(float(((rem + 3 * rem.sqrt() + 4) / p[ix]).max()), 2.5 * n + 64))
+        q = torch.rand((len(todo), m), generator=generator, dtype=torch.float64, device=dev) * h[ix, None]
+        row = q.floor()
+        cand = (row * W + ((q - row) * w[ix, None]).floor()).to(torch.int64) + base[ix, None]
+        val = flat.index_select(0, (cand + (sel[ix] * (H * W))[:, None]).reshape(-1)).view(cand.shape)
+        pos = torch.cumsum(val ^ flip if flip else val, 1, dtype=torch.int64)  # accepted so far
+        done = (pos[:, -1] + filled[ix]).clamp(max=n)
+        # slot of each candidate: its accepted rank, or column n (rejected, or beyond n)
+        rej = (val ^ want if want else val).to(torch.int64)
+        slot = pos.add_(filled[ix, None] - 1).add_(rej.mul_(2 * n + 2)).clamp_(max=n)
+        if every:
+            out.scatter_(1, slot, cand)
+        else:
+            sub = out[todo]
+            sub.scatter_(1, slot, cand)
+            out[todo] = sub
+        filled[ix] = done
+    for s in exact.nonzero().reshape(-1).tolist():  # rare: thin masks in big boxes, exact lists
+        a, b, hh, ww = (int(v) for v in regions[s])
+        pl = (u8[int(sel[s]), a:a + hh, b:b + ww].reshape(-1) == want).nonzero().reshape(-1)
+        r = sample_ranks(torch.tensor([len(pl)], device=dev), n, generator)[0]
+        loc = pl[r]
+        out[s, :n] = base[s] + torch.div(loc, ww, rounding_mode="floor") * W + loc % ww
+    return out[:, :n]
+
+
+def _rank_pixels(u8, sel, cy0, cx0, ch, cw, nonempty, W, cfg, generator, fg_idx, env_idx):
+    """Injected ranks into the row-major pixel lists -> flat pixel positions (the exact
+    path: the objects' crops are copied into one ragged buffer and their pixel lists found)."""
+    area = ch * cw
+    seg_end = torch.cumsum(area, 0)
+    seg_start = seg_end - area
+    buf = u8.new_empty(int(seg_end[-1]) if len(sel) else 0)
+    for j, a, b, c, d, o, ok in torch.stack([sel, cy0, cy0 + ch, cx0, cx0 + cw, seg_start, nonempty], 1).tolist():
+        if ok:
+            buf[o:o + (b - a) * (d - c)].view(b - a, d - c).copy_(u8[j, a:b, c:d])
+    sp = _sample_segments(buf, seg_start, area, ch, cw.clamp(min=1), cfg, generator, fg_idx, env_idx)
+    fy, fx = _rowcol(sp["fp"], sp["fg_count"], seg_start, cw.clamp(min=1), cy0, cx0)
+    ey, ex = _rowcol(sp["ep"], sp["env_count"], seg_start, cw.clamp(min=1), cy0, cx0)
+    return fy * W + fx, ey * W + ex, sp["fg_idx"], sp["env_idx"]
+
+
+def _check_pixels(u8, sel, fpix, epix, fshape, eshape, fg_count, env_count, cy0, cy1, cx0, cx1, W):
+    if tuple(fpix.shape) != fshape or tuple(epix.shape) != eshape:
+        raise ValueError(f"injected pixels {tuple(fpix.shape)}, {tuple(epix.shape)} != {fshape}, {eshape}")
+    hw = u8.shape[1] * u8.shape[2]
+    if (fpix < 0).any() or (fpix >= hw).any() or (epix < 0).any() or (epix >= hw).any():
+        raise ValueError("injected pixels outside the image")
+    on = u8.reshape(-1)[fpix + (sel * hw)[:, None]] == 1
+    ey, ex = torch.div(epix, W, rounding_mode="floor"), epix % W
+    inside = (ey >= cy0[:, None]) & (ey <= cy1[:, None]) & (ex >= cx0[:, None]) & (ex <= cx1[:, None])
+    off = (u8.reshape(-1)[epix + (sel * hw)[:, None]] == 0) & inside
+    if not (on | (fg_count == 0)[:, None]).all() or not (off | (env_count == 0)[:, None]).all():
+        raise ValueError("injected pixels not on the objects' masks / environments")
 
 
 def _sample_segments(buf, seg_start, area, ch, cw, cfg, generator, fg_idx=None, env_idx=None) -> dict:
@@ -278,19 +426,6 @@ def _rowcol(pos, count, seg_start, cw, cy0, cx0):
     p = torch.where(count[:, None] > 0, pos - seg_start[:, None], 0)
     r = p // cw[:, None]
     return cy0[:, None] + r, cx0[:, None] + (p - r * cw[:, None])
-
-
-def _features(img, py, px, cy, cx, cfg, flat=None) -> torch.Tensor:
-    """Colour (/255) and offsets to the centre of mass (/offset_scale) -> (K, n, 5).
-    cy, cx: (K, 1) float32."""
-    h, w = img.shape[:2]
-    flat = py * w + px if flat is None else flat
-    out = torch.empty((*py.shape, 5), dtype=torch.float32, device=py.device)
-    out[..., :3] = img.reshape(h * w, 3).index_select(0, flat.reshape(-1)).reshape(*py.shape, 3)
-    out[..., :3] /= 255.0
-    out[..., 3] = (py.to(torch.float32) - cy) / cfg.offset_scale
-    out[..., 4] = (px.to(torch.float32) - cx) / cfg.offset_scale
-    return out
 
 
 def frame_tensors(image_bgr, masks, device) -> tuple[torch.Tensor, torch.Tensor]:

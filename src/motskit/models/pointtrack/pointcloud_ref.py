@@ -3,7 +3,9 @@
 Same definitions as `pointcloud.build_point_clouds` (see there): the object's pixel
 lists are its mask pixels and its grown-box-minus-mask pixels in row-major order, and the
 sampled points are given as ranks into those lists (or drawn with `rng.integers`). Used by
-the tests (identical features for the same ranks) and by benchmarks/pointcloud.py.
+the tests (identical features for the same ranks) and by benchmarks/pointcloud.py. Samples
+can also be given as flat pixel positions y * W + x (what the batched builder returns); they
+are turned into ranks by searching the object's own pixel lists.
 """
 
 from __future__ import annotations
@@ -40,13 +42,23 @@ def class_cover(masks, classes) -> dict[int, np.ndarray]:
     return {int(c): masks[np.asarray(classes) == c].any(axis=0) for c in np.unique(classes)}
 
 
+def _ranks_of(lists_flat, pix, what):
+    """Flat pixel positions -> ranks in a sorted flat pixel list (every position must be on it)."""
+    pix = np.asarray(pix, dtype=np.int64)
+    r = np.searchsorted(lists_flat, pix)
+    if len(pix) and (len(lists_flat) == 0 or (r >= len(lists_flat)).any() or (lists_flat[np.minimum(r, len(lists_flat) - 1)] != pix).any()):
+        raise ValueError(f"{what} pixels not in the object's {what} pixel list")
+    return r
+
+
 def point_cloud_ref(image, masks, classes, i, cfg: PointCloudConfig, fg_idx=None, env_idx=None, rng=None,
-                    cover=None):
+                    cover=None, fg_pix=None, env_pix=None):
     """Point cloud of object i of a frame -> dict(fg (n_fg, 5), env (n_env, 8), box (64,),
     fg_idx, env_idx, centre (row, col), box_xyxy).
 
     image: (H, W, 3) uint8 BGR; masks: (M, H, W) bool; classes: (M,) class ids;
-    cover: `class_cover(masks, classes)` if already computed for the frame.
+    cover: `class_cover(masks, classes)` if already computed for the frame. fg_pix / env_pix:
+    samples as flat pixel positions instead of ranks.
     """
     H, W = masks.shape[1:]
     mask = masks[i]
@@ -66,6 +78,10 @@ def point_cloud_ref(image, masks, classes, i, cfg: PointCloudConfig, fg_idx=None
     crop = mask[cy0:cy1 + 1, cx0:cx1 + 1]
     ey, ex = np.nonzero(~crop)
     ey, ex = ey + cy0, ex + cx0
+    if fg_pix is not None:
+        fg_idx = _ranks_of(ys * W + xs, fg_pix, "mask")
+    if env_pix is not None and len(ey):
+        env_idx = _ranks_of(ey * W + ex, env_pix, "environment")
     if rng is None:
         rng = np.random.default_rng()
     if fg_idx is None:
@@ -106,12 +122,16 @@ def point_cloud_ref(image, masks, classes, i, cfg: PointCloudConfig, fg_idx=None
                 centre=np.array([cy, cx]), box_xyxy=np.array(box, dtype=np.float64))
 
 
-def point_clouds_ref(image, masks, classes, cfg: PointCloudConfig, fg_idx=None, env_idx=None, rng=None):
+def point_clouds_ref(image, masks, classes, cfg: PointCloudConfig, fg_idx=None, env_idx=None, rng=None,
+                     fg_pix=None, env_pix=None):
     """All objects of a frame, one after the other -> (fg (N, n_fg, 5), env (N, n_env, 8), box (N, 64))."""
     cover = class_cover(masks, classes) if len(masks) else {}
-    out = [point_cloud_ref(image, masks, classes, i, cfg,
-                           None if fg_idx is None else fg_idx[i], None if env_idx is None else env_idx[i], rng,
-                           cover)
+
+    def at(a, i):
+        return None if a is None else a[i]
+
+    out = [point_cloud_ref(image, masks, classes, i, cfg, at(fg_idx, i), at(env_idx, i), rng, cover,
+                           at(fg_pix, i), at(env_pix, i))
            for i in range(len(masks))]
     if not out:
         return (np.zeros((0, cfg.n_fg, 5), np.float32), np.zeros((0, cfg.n_env, 8), np.float32),

@@ -7,7 +7,10 @@ Each rank draws its own batches from a numpy generator seeded by (seed, rank, ep
 so a resumed run continues with the batches it would have drawn. Under torchrun, gradients
 are averaged by DistributedDataParallel (gloo on CPU, nccl on CUDA); rank 0 validates and
 writes. Embeddings of the validation use the trained point counts and a generator seeded
-per sequence.
+per sequence; each validation also records the embedding distance scale (`distance_stats`:
+same-id / other-id distance quantiles across consecutive frames), stored in the checkpoints
+as `distance_stats` so tracker thresholds can be checked against it. `max_minutes` caps the
+whole run's wall clock (see `train`).
 """
 
 from __future__ import annotations
@@ -54,30 +57,83 @@ def split_sequences(root, cfg: TrainConfig) -> tuple[list[str], list[str]]:
     return train, val
 
 
+class OutOfTime(Exception):
+    """Validation stopped at the run's deadline."""
+
+
+QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
+
+
+def distance_stats(records, quantiles=QUANTILES) -> dict:
+    """Embedding distance scale from (seq, frame, id, class, embedding) records: quantiles of
+    the Euclidean distance between detections of consecutive frames of the same sequence and
+    class, for the same GT id and for different ids (what the tracker's embedding thresholds
+    compare against)."""
+    by = {}
+    for s, t, i, c, e in records:
+        by.setdefault((s, t, c), []).append((i, e))
+    same, diff = [], []
+    for (s, t, c), cur in by.items():
+        nxt = by.get((s, t + 1, c))
+        if not nxt:
+            continue
+        a = np.stack([e for _, e in cur]).astype(np.float64)
+        b = np.stack([e for _, e in nxt]).astype(np.float64)
+        d = np.sqrt(((a[:, None] - b[None]) ** 2).sum(-1))
+        eq = np.array([i for i, _ in cur])[:, None] == np.array([i for i, _ in nxt])[None]
+        same.append(d[eq])
+        diff.append(d[~eq])
+    out = {"quantiles": list(quantiles)}
+    for name, v in (("same_id", same), ("other_id", diff)):
+        v = np.concatenate(v) if v else np.zeros(0)
+        out[name] = {"pairs": int(len(v)), "q": [round(float(x), 4) for x in np.quantile(v, quantiles)] if len(v) else []}
+    return out
+
+
 def track_and_evaluate(layout: KittiMOTSLayout, sequences, embedder: Embedder | None, tracker: str = "default",
-                       max_frames: int = 0, class_names=("car", "pedestrian")) -> dict:
+                       max_frames: int = 0, class_names=("car", "pedestrian"), deadline: float | None = None,
+                       cache: dict | None = None) -> dict:
     """Track the GT masks of `sequences` (ids stripped) with the tracker, with embeddings
-    from `embedder` (None: geometry only), and evaluate -> {'IDS', 'AssA', per class}."""
+    from `embedder` (None: geometry only), and evaluate -> {'IDS', 'AssA', per class; with
+    an embedder also 'distances' (`distance_stats` of the GT ids)}.
+
+    deadline: a time.perf_counter() value; past it, raises OutOfTime between frames.
+    cache: a dict kept by the caller across calls (GT and images are read once)."""
     from motskit.data.containers import Detections, Sequence
     from motskit.eval import evaluate
     from motskit.tracking import load_tracker_config
     from motskit.tracking.associate_files import track_sequence
 
     tcfg = load_tracker_config(tracker)
-    gts, results = {}, {}
+    cache = {} if cache is None else cache
+    gts, results, records = {}, {}, []
     for s in sequences:
-        gt = layout.load_gt(s)
-        n = gt.num_frames if not max_frames else min(gt.num_frames, max_frames)
-        gt = Sequence(gt.name, gt.height, gt.width, {t: d for t, d in gt.frames.items() if t < n}, n)
+        if ("gt", s, max_frames) not in cache:
+            gt = layout.load_gt(s)
+            n = gt.num_frames if not max_frames else min(gt.num_frames, max_frames)
+            cache[("gt", s, max_frames)] = Sequence(gt.name, gt.height, gt.width,
+                                                    {t: d for t, d in gt.frames.items() if t < n}, n)
+        gt = cache[("gt", s, max_frames)]
+        n = gt.num_frames
         inp = Sequence(gt.name, gt.height, gt.width,
                        {t: Detections(d.height, d.width, d.classes, d.scores, np.full(len(d), -1), rles=d.get_rles())
                         for t, d in gt.frames.items()}, n)
         embed = None
         if embedder is not None:
             embedder.reset(0)
+            known = set(embedder.model.class_ids)
 
-            def embed(t, det, s=s):
-                return embedder.embed(layout.read_image(s, t), det)
+            def embed(t, det, s=s, gt=gt):
+                if deadline is not None and time.perf_counter() > deadline:
+                    raise OutOfTime(f"validation stopped at the deadline ({s} frame {t})")
+                key = ("img", s, t)
+                img = cache[key] if key in cache else layout.read_image(s, t)
+                if cache.get("keep_images", True):
+                    cache[key] = img
+                e = embedder.embed(img, det)
+                g = gt.frames[t]
+                records.extend((s, t, int(i), int(c), v) for i, c, v in zip(g.ids, g.classes, e) if c in known)
+                return e
 
         frames = track_sequence(inp, tcfg, embed)
         results[s] = Sequence(gt.name, gt.height, gt.width, frames, n)
@@ -86,6 +142,8 @@ def track_and_evaluate(layout: KittiMOTSLayout, sequences, embedder: Embedder | 
     out = {"IDS": int(sum(rep.combined[c]["IDS"] for c in rep.classes)), "AssA": float(rep.mean["AssA"])}
     for c in rep.classes:
         out[c] = {k: rep.combined[c][k] for k in ("IDS", "AssA", "HOTA", "sMOTSA")}
+    if embedder is not None:
+        out["distances"] = distance_stats(records)
     return out
 
 
@@ -103,7 +161,15 @@ def _dist_setup(device: str) -> tuple[int, int, torch.device]:
 
 
 def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = True, log=print) -> dict:
-    """Train; returns {'best': value, 'epochs': n, 'out': path}."""
+    """Train; returns {'best': value, 'epochs': n, 'out': path}.
+
+    cfg.max_minutes caps the wall clock of this call from its start (data loading and every
+    validation included): the step loop stops when the time left no longer covers the
+    epoch-end validation (its last duration x1.5; before the first one, 3x the geometry-only
+    validation, which runs before training), and a validation still running at the deadline
+    is abandoned (its row has no val_IDS; best.pt keeps the last validated best)."""
+    t_start = time.perf_counter()
+    deadline = t_start + cfg.max_minutes * 60 if cfg.max_minutes else None
     out = Path(out)
     rank, world, dev = _dist_setup(cfg.device)
     if cfg.threads:
@@ -145,10 +211,17 @@ def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = Tr
         log(f"{n_pre} frames of crops loaded; train sequences {train_seqs} ({', '.join(f'{CLASS_NAMES[c]} {n} tracks' for c, n in ntracks.items())}); "
             f"val {val_seqs}")
     lower = cfg.val_metric.upper() == "IDS"
-    t_start = time.perf_counter()
     gen = torch.Generator(device=dev)
     layout = KittiMOTSLayout(root)
-    geometry = None
+    geometry, reserve = None, 0.0
+    # validation GT and images are read once (images only for short validations: <= 1000 frames)
+    val_cache = {"keep_images": bool(cfg.val_max_frames) and cfg.val_max_frames * len(val_seqs) <= 1000}
+    if rank == 0 and val_seqs:  # geometry-only reference (once); its time sizes the first reserve
+        t0 = time.perf_counter()
+        geometry = track_and_evaluate(layout, val_seqs, None, cfg.tracker, cfg.val_max_frames, ecfg.classes,
+                                      cache=val_cache)
+        reserve = 3.0 * (time.perf_counter() - t0)
+        log(f"geometry-only validation: IDS {geometry['IDS']} ({time.perf_counter() - t0:.1f} s)")
     epoch = start_epoch
     for epoch in range(start_epoch, cfg.epochs):
         net.train()
@@ -186,7 +259,7 @@ def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = Tr
                 sums[k] += st[k]
             if progress and rank == 0 and hasattr(bar, "set_postfix"):
                 bar.set_postfix(loss=f"{sums['loss'] / steps:.4f}", active=f"{sums['active'] / steps:.2f}")
-            if cfg.max_minutes and time.perf_counter() - t_start > cfg.max_minutes * 60:
+            if deadline is not None and time.perf_counter() + reserve > deadline:
                 stop = True
             if world > 1:  # every rank stops at the same step
                 flag = torch.tensor([1.0 if stop else 0.0])
@@ -200,29 +273,36 @@ def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = Tr
         row = {"epoch": epoch + 1, "steps": steps, "lr": opt.param_groups[0]["lr"],
                **{k: round(v / max(steps, 1), 6) for k, v in sums.items()}}
         if rank == 0:
-            val = None
+            val, t0 = None, time.perf_counter()
             if val_seqs:
                 emb = Embedder(model, ecfg, dev)
-                val = track_and_evaluate(layout, val_seqs, emb, cfg.tracker, cfg.val_max_frames, ecfg.classes)
+                try:
+                    val = track_and_evaluate(layout, val_seqs, emb, cfg.tracker, cfg.val_max_frames, ecfg.classes,
+                                             deadline=deadline, cache=val_cache)
+                    row.update(val_IDS=val["IDS"], val_AssA=round(val["AssA"], 6))
+                except OutOfTime as e:
+                    log(str(e))
                 model.train()
-                if geometry is None:
-                    geometry = track_and_evaluate(layout, val_seqs, None, cfg.tracker, cfg.val_max_frames,
-                                                  ecfg.classes)
-                row.update(val_IDS=val["IDS"], val_AssA=round(val["AssA"], 6), val_IDS_geometry=geometry["IDS"])
+                row.update(val_IDS_geometry=geometry["IDS"])
             score = None if val is None else (val["IDS"] if lower else val["AssA"])
             improved = score is not None and (best is None or (score < best if lower else score > best))
-            if improved or (best is None and val is None):
+            if improved:
                 best = score
-            row.update(seconds=round(time.perf_counter() - t_start, 1), best=int(improved or val is None))
+            write_best = improved or not val_seqs or not best_path.exists()
+            row.update(seconds=round(time.perf_counter() - t_start, 1), best=int(improved or not val_seqs))
             extra = {"epoch": epoch, "best": best, "metrics": row, "optimizer": opt.state_dict(),
-                     "scheduler": sched.state_dict(), "train_config": cfgmod.to_dict(cfg), "validation": val}
+                     "scheduler": sched.state_dict(), "train_config": cfgmod.to_dict(cfg), "validation": val,
+                     "geometry_validation": geometry,
+                     "distance_stats": None if val is None else val.get("distances")}
             save_checkpoint(last_path, model, ecfg, extra)
-            if improved or val is None:
+            if write_best:
                 save_checkpoint(best_path, model, ecfg, {k: v for k, v in extra.items()
                                                          if k not in ("optimizer", "scheduler")})
             _append_csv(out / "metrics.csv", row)
             history.append(row)
             log(" ".join(f"{k}={v}" for k, v in row.items()))
+            if val is not None:
+                reserve = 1.5 * (time.perf_counter() - t0)
         if world > 1:
             dist.barrier()
         if stop:
