@@ -1,21 +1,30 @@
 """Point-cloud generation: batched torch (all objects in one pass) vs the numpy per-object
-reference (as PointTrack did it), 30 objects on a 1242x375 frame, in one run; plus the
-embedding network's forward time for the 30 objects.
+reference (as PointTrack did it), in one run; plus the embedding network's forward time.
 
-    .venv/bin/python benchmarks/pointcloud.py [--objects 30] [--repeats 15] [--threads 1]
-        [--device cpu] [--json benchmarks/results/pointcloud.json]
+    .venv/bin/python benchmarks/pointcloud.py [--objects 30] [--small-objects 20] [--repeats 15]
+        [--threads 1] [--json benchmarks/results/pointcloud.json]
 
-The scene: KITTI-like objects (heights log-uniform 15..180 px, car/pedestrian aspect,
-elliptic masks, some overlapping, some at the border), uint8 BGR image. Both sides get the
-image and the (N, H, W) masks and compute boxes, crops, centres, sampling and features;
-"torch (RLE boxes)" is the embedder's path, where the boxes come from the RLEs. Times are
-medians over interleaved repeats. The last line is `speedup: <numpy / torch>x` on the CPU.
+Scenes: KITTI-like objects on a 1242x375 frame (heights log-uniform 15..180 px, car/pedestrian
+aspect, elliptic masks, some overlapping, some at the border), uint8 BGR image; `--objects`
+(default 30) at the paper's 1000+500 points and at the CPU default 128+64, and
+`--small-objects` (default 20, about what the pipeline sees per frame) at 128+64.
+
+Both sides get the image and the (N, H, W) masks and compute boxes, crops, centres, sampling
+and features. Two torch rows:
+  - "boxes from masks": the builder finds the boxes itself (one pass over all masks);
+  - "boxes from RLEs": the embedder's path: the boxes come from the frame's RLEs (what the
+    Detections container holds and the tracker uses anyway); the timed call includes
+    computing them from the RLEs (pycocotools toBbox), the RLE encoding itself is not timed.
+Times are medians over interleaved repeats, with the load average next to them. The last
+line is `speedup: <numpy / torch (boxes from RLEs)>x` for --objects at 1000+500 on the CPU;
+the line before gives the same ratio with the boxes from the masks.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -58,75 +67,104 @@ def timed(fn, sync=None):
     return time.perf_counter() - t0
 
 
+def compare(img, masks, classes, cfg: PointCloudConfig, repeats: int, dev=torch.device("cpu")) -> dict:
+    """Median ms of the numpy reference and the two torch variants (same frame, interleaved)."""
+    rles = mk.encode(masks)
+    it, mt, ct = (torch.from_numpy(a).to(dev) for a in (img, masks, classes))
+    sync = torch.cuda.synchronize if dev.type == "cuda" else None
+    g = torch.Generator(device=dev).manual_seed(0)
+    rng = np.random.default_rng(0)
+
+    def rle_boxes():
+        return torch.from_numpy(mk.rle_boxes(rles).astype(np.int64)).to(dev)
+
+    runs = {
+        "torch (boxes from masks)": lambda: build_point_clouds(it, mt, ct, cfg, g),
+        "torch (boxes from RLEs)": lambda: build_point_clouds(it, mt, ct, cfg, g, boxes=rle_boxes()),
+    }
+    if dev.type == "cpu":
+        runs = {"numpy reference (per object)": lambda: point_clouds_ref(img, masks, classes, cfg, rng=rng), **runs}
+    for f in runs.values():  # warm-up
+        f()
+        f()
+    times = {k: [] for k in runs}
+    for _ in range(repeats):
+        for k, f in runs.items():
+            times[k].append(timed(f, sync))
+    return {k: float(np.median(v)) * 1e3 for k, v in times.items()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--objects", type=int, default=30)
+    ap.add_argument("--small-objects", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (numpy is single-threaded)")
     ap.add_argument("--json", default="benchmarks/results/pointcloud.json")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    img, masks, classes = scene(args.objects)
-    cfg = PointCloudConfig()  # the paper's 1000 + 500 points
-    boxes = mk.rle_boxes(mk.encode(masks)).astype(np.int64)
-    it, mt, ct, bt = (torch.from_numpy(a) for a in (img, masks, classes, boxes))
-    g = torch.Generator().manual_seed(0)
-    rng = np.random.default_rng(0)
-    runs = {
-        "numpy reference (per object)": lambda: point_clouds_ref(img, masks, classes, cfg, rng=rng),
-        "torch batched (boxes from masks)": lambda: build_point_clouds(it, mt, ct, cfg, g),
-        "torch batched (RLE boxes)": lambda: build_point_clouds(it, mt, ct, cfg, g, boxes=bt),
-    }
-    for f in runs.values():  # warm-up
-        f()
-    times = {k: [] for k in runs}
-    for _ in range(args.repeats):
-        for k, f in runs.items():
-            times[k].append(timed(f))
-    med = {k: float(np.median(v)) * 1e3 for k, v in times.items()}
+    paper, small = PointCloudConfig(), cpu_points()
+    big = scene(args.objects)
+    cases = [(args.objects, paper, big), (args.objects, small, big), (args.small_objects, small, scene(args.small_objects, 1))]
+    load0 = os.getloadavg()[0]
+    rows = []
+    for n, cfg, (img, masks, classes) in cases:
+        med = compare(img, masks, classes, cfg, args.repeats)
+        ref = med["numpy reference (per object)"]
+        rows.append({"objects": n, "points": [cfg.n_fg, cfg.n_env], "mask_pixels": int(masks.sum()), "median_ms": med,
+                     "speedup_boxes_from_masks": ref / med["torch (boxes from masks)"],
+                     "speedup_boxes_from_rles": ref / med["torch (boxes from RLEs)"]})
+    load1 = os.getloadavg()[0]
 
-    # GPU figure when there is one
-    gpu = {}
+    gpu = []  # the GPU figure when there is one
     if torch.cuda.is_available():
-        dev = torch.device("cuda")
-        itg, mtg, ctg, btg = it.to(dev), mt.to(dev), ct.to(dev), bt.to(dev)
-        gg = torch.Generator(device=dev).manual_seed(0)
-        for name, f in (("cuda batched (boxes from masks)", lambda: build_point_clouds(itg, mtg, ctg, cfg, gg)),
-                        ("cuda batched (RLE boxes)", lambda: build_point_clouds(itg, mtg, ctg, cfg, gg, boxes=btg))):
-            for _ in range(3):
-                f()
-            gpu[name] = float(np.median([timed(f, torch.cuda.synchronize) for _ in range(args.repeats)])) * 1e3
+        for n, cfg, (img, masks, classes) in cases:
+            gpu.append({"objects": n, "points": [cfg.n_fg, cfg.n_env],
+                        "median_ms": compare(img, masks, classes, cfg, args.repeats, torch.device("cuda"))})
 
-    # embedding network forward for the 30 objects (one per-class model; eval mode)
+    # embedding network forward for the --objects objects (one per-class model; eval mode)
+    img, masks, classes = big
+    it, mt, ct = (torch.from_numpy(a) for a in (img, masks, classes))
     net_rows = []
     model = build_model(EmbedderConfig(mode="per_class")).eval()
-    for label, pcfg in (("paper 1000+500", cfg), (f"CPU default {cpu_points().n_fg}+{cpu_points().n_env}", cpu_points())):
-        pc = build_point_clouds(it, mt, ct, pcfg, g, boxes=bt)
+    g = torch.Generator().manual_seed(0)
+    for label, pcfg in ((f"paper {paper.n_fg}+{paper.n_env}", paper), (f"CPU default {small.n_fg}+{small.n_env}", small)):
+        pc = build_point_clouds(it, mt, ct, pcfg, g)
         with torch.no_grad():
             model(pc.fg, pc.env, pc.box, ct)
             ts = [timed(lambda: model(pc.fg, pc.env, pc.box, ct)) for _ in range(max(3, args.repeats // 5))]
         net_rows.append((label, float(np.median(ts)) * 1e3))
 
-    fg_px = int(masks.sum())
-    print(f"{args.objects} objects on a {img.shape[1]}x{img.shape[0]} frame, {fg_px} mask pixels, "
-          f"{cfg.n_fg}+{cfg.n_env} points, torch threads {args.threads}, {platform.processor() or platform.machine()}")
-    print(f"{'point clouds':40s} {'median ms':>10s}")
-    for k, v in {**med, **gpu}.items():
-        print(f"{k:40s} {v:10.2f}")
-    print(f"{'embedding network, 30 objects':40s} {'median ms':>10s}")
-    for k, v in net_rows:
-        print(f"{k:40s} {v:10.1f}")
-    ref = med["numpy reference (per object)"]
-    speed = ref / med["torch batched (boxes from masks)"]
-    speed_rle = ref / med["torch batched (RLE boxes)"]
-    out = {"objects": args.objects, "mask_pixels": fg_px, "points": [cfg.n_fg, cfg.n_env], "threads": args.threads,
-           "median_ms": med, "gpu_median_ms": gpu, "network_ms": dict(net_rows), "speedup": speed,
-           "speedup_rle_boxes": speed_rle, "torch": torch.__version__, "platform": platform.platform()}
+    print(f"1242x375 frames, torch threads {args.threads}, {platform.processor() or platform.machine()}, "
+          f"load average {load0:.2f} -> {load1:.2f}")
+    hdr = (f"| objects | points | mask px | numpy ref ms | torch, boxes from masks ms | torch, boxes from RLEs ms "
+           f"| speedup (masks) | speedup (RLE boxes) |")
+    print(hdr)
+    print("|" + "---|" * 8)
+    for r in rows:
+        m = r["median_ms"]
+        print(f"| {r['objects']} | {r['points'][0]}+{r['points'][1]} | {r['mask_pixels']} "
+              f"| {m['numpy reference (per object)']:.2f} | {m['torch (boxes from masks)']:.2f} "
+              f"| {m['torch (boxes from RLEs)']:.2f} | {r['speedup_boxes_from_masks']:.1f}x "
+              f"| {r['speedup_boxes_from_rles']:.1f}x |")
+    if gpu:
+        for r in gpu:
+            print(f"cuda {r['objects']} objects {r['points'][0]}+{r['points'][1]}: "
+                  + ", ".join(f"{k} {v:.2f} ms" for k, v in r["median_ms"].items()))
+    else:
+        print("GPU: not measured (no CUDA device)")
+    print(f"embedding network, {args.objects} objects (median ms): "
+          + ", ".join(f"{k} {v:.1f}" for k, v in net_rows))
+    head = rows[0]
+    out = {"rows": rows, "gpu": gpu, "network_ms": dict(net_rows), "threads": args.threads,
+           "load_average": [load0, load1], "speedup": head["speedup_boxes_from_rles"],
+           "speedup_boxes_from_masks": head["speedup_boxes_from_masks"], "torch": torch.__version__,
+           "platform": platform.platform()}
     p = Path(args.json)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(out, indent=2))
-    print(f"speedup with RLE boxes: {speed_rle:.1f}x")
-    print(f"speedup: {speed:.1f}x")
+    print(f"speedup with the boxes from the masks: {head['speedup_boxes_from_masks']:.1f}x")
+    print(f"speedup: {head['speedup_boxes_from_rles']:.1f}x")
 
 
 if __name__ == "__main__":

@@ -32,7 +32,17 @@ def rle_totals(counts: list[str]) -> tuple[np.ndarray, np.ndarray]:
     return totals, ok
 
 
-def _rle_totals(counts: list) -> tuple[np.ndarray, np.ndarray]:
+def rle_runs(counts: list) -> tuple[np.ndarray, np.ndarray]:
+    """Run lengths of compressed RLE strings (the parser of rle_totals, no validation):
+    (runs (R,) int64 concatenated over the strings, string index (R,) of each run)."""
+    out = []
+    _rle_totals(counts, out)
+    if not out:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return out[0]
+
+
+def _rle_totals(counts: list, runs_out: list | None = None) -> tuple[np.ndarray, np.ndarray]:
     n = len(counts)
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, bool)
@@ -88,6 +98,8 @@ def _rle_totals(counts: list) -> tuple[np.ndarray, np.ndarray]:
         cs = np.cumsum(np.where(sel, x, 0))
         before = np.concatenate([[0], cs])[first_g]
         np.copyto(runs, cs - before, where=sel)
+    if runs_out is not None:
+        runs_out.append((runs, ne[gs].astype(np.int64)))
     neg = runs < 0
     anyneg = np.zeros(len(ne), bool)
     if neg.any():

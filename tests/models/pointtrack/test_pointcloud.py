@@ -269,3 +269,31 @@ def test_crops_give_the_frame_features():
         torch.testing.assert_close(pc.centres, full.centres[sel], atol=1e-9, rtol=0)
         assert torch.equal(pc.boxes, full.boxes[sel])
         assert torch.equal(pc.fg_pix, full.fg_pix[sel]) and torch.equal(pc.env_pix, full.env_pix[sel])
+
+
+def test_rle_masks_give_the_bitmaps_points():
+    """Masks read from their RLEs without decoding (RLEMasks): the same seed gives the same
+    points, counts, centres and features as the bitmaps (compressed and uncompressed counts,
+    an empty mask, masks touching the border); mask_boxes equals the numpy boxes."""
+    from pycocotools import mask as mask_utils
+
+    from motskit.data import masks as mk
+    from motskit.models.pointtrack.pointcloud import RLEMasks, mask_boxes
+
+    img, m, cls = random_frame(8, W=91)  # odd width: byte-wise row scan in mask_boxes
+    m[2] = False
+    m[4, -1, :] = True
+    cfg = PointCloudConfig(n_fg=48, n_env=24)
+    rles = mk.encode(m)
+    it, mt, ct = torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls)
+    assert torch.equal(mask_boxes(mt.view(torch.uint8)), torch.from_numpy(mk.mask_boxes(m).astype(np.int64)))
+    a = build_point_clouds(it, mt, ct, cfg, torch.Generator().manual_seed(4))
+    raw = [{"size": r["size"], "counts": mask_utils.decode(r).flatten(order="F")} for r in rles]  # uncompressed
+    raw = [{"size": r["size"], "counts": np.diff(np.flatnonzero(np.diff(np.r_[0, r["counts"], 2])), prepend=0).tolist()}
+           for r in raw]
+    for src in (RLEMasks(rles, m.shape[1:]), RLEMasks(raw, m.shape[1:])):
+        b = build_point_clouds(it, src, ct, cfg, torch.Generator().manual_seed(4))
+        for f in ("fg", "env", "box", "fg_pix", "env_pix", "fg_count", "env_count", "centres", "boxes"):
+            assert torch.equal(getattr(a, f), getattr(b, f)), f
+    with pytest.raises(ValueError, match="cover"):
+        RLEMasks(rles, (m.shape[1], m.shape[2] + 1))

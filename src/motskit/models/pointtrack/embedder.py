@@ -5,7 +5,8 @@
     dets.embeddings = emb.embed(image_bgr, dets)   # (N, 32) float32
 
 Sampling uses one torch.Generator per sequence (`reset`), so the same sequence with the
-same seed gives the same embeddings. Checkpoints hold the weights, the full
+same seed gives the same embeddings. Detections that hold only RLEs are read without
+decoding them to bitmaps (pointcloud.RLEMasks; same points as from the bitmaps). Checkpoints hold the weights, the full
 EmbedderConfig, the class list and the motskit version (see `save_checkpoint`).
 """
 
@@ -23,7 +24,7 @@ from motskit.data.classes import class_id
 from motskit.data.containers import Detections
 from motskit.models.pointtrack.config import EmbedderConfig, PointCloudConfig, cpu_points
 from motskit.models.pointtrack.network import EmbeddingModel
-from motskit.models.pointtrack.pointcloud import build_point_clouds, frame_tensors
+from motskit.models.pointtrack.pointcloud import RLEMasks, build_point_clouds
 
 CKPT_FORMAT = "motskit.pointtrack.v1"
 
@@ -56,7 +57,7 @@ class Embedder:
     @torch.no_grad()
     def embed_tensors(self, image: torch.Tensor, masks: torch.Tensor, classes: torch.Tensor,
                       boxes: torch.Tensor | None = None) -> torch.Tensor:
-        """image (H, W, 3) BGR, masks (N, H, W) bool, classes (N,) on the device -> (N, D)."""
+        """image (H, W, 3) BGR, masks (N, H, W) bool (or an RLEMasks), classes (N,) on the device -> (N, D)."""
         n = masks.shape[0]
         if n == 0:
             return torch.zeros((0, self.dim), device=self.device)
@@ -67,15 +68,28 @@ class Embedder:
             out.append(self.model(pc.fg, pc.env, pc.box, classes[sel]))
         return torch.cat(out)
 
+    def _frame(self, image_bgr, dets: Detections):
+        """Image, masks (the bitmaps if the detections have them, else their RLEs read
+        without decoding), classes and (from the RLEs) boxes, on the device."""
+        if image_bgr.shape[:2] != (dets.height, dets.width):
+            raise ValueError(f"image size {tuple(image_bgr.shape[:2])} != detections' {(dets.height, dets.width)}")
+        img = image_bgr if isinstance(image_bgr, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(image_bgr))
+        img = img.to(self.device)
+        if dets.bitmaps is not None:
+            masks = torch.from_numpy(np.ascontiguousarray(dets.bitmaps)).to(self.device)
+        else:
+            masks = RLEMasks(dets.rles, (dets.height, dets.width), self.device)
+        classes = torch.from_numpy(dets.classes).to(self.device)
+        boxes = torch.from_numpy(dets.boxes.astype(np.int64)).to(self.device) if dets.rles is not None else None
+        return img, masks, classes, boxes
+
     def point_clouds(self, image_bgr, dets: Detections):
         """The frame's point clouds (for per-stage timing); feed them to `embed_clouds`."""
         if image_bgr.shape[:2] != (dets.height, dets.width):
             raise ValueError(f"image size {tuple(image_bgr.shape[:2])} != detections' {(dets.height, dets.width)}")
         if len(dets) == 0:
             return None
-        img, masks = frame_tensors(image_bgr, dets.get_bitmaps(), self.device)
-        classes = torch.from_numpy(dets.classes).to(self.device)
-        boxes = torch.from_numpy(dets.boxes.astype(np.int64)).to(self.device) if dets.rles is not None else None
+        img, masks, classes, boxes = self._frame(image_bgr, dets)
         pc = build_point_clouds(img, masks, classes, self.points, self.generator, boxes=boxes)
         return pc, classes
 
@@ -95,10 +109,7 @@ class Embedder:
             raise ValueError(f"image size {tuple(image_bgr.shape[:2])} != detections' {(dets.height, dets.width)}")
         if len(dets) == 0:
             return np.zeros((0, self.dim), dtype=np.float32)
-        img, masks = frame_tensors(image_bgr, dets.get_bitmaps(), self.device)
-        classes = torch.from_numpy(dets.classes).to(self.device)
-        boxes = torch.from_numpy(dets.boxes.astype(np.int64)).to(self.device) if dets.rles is not None else None
-        return self.embed_tensors(img, masks, classes, boxes).cpu().numpy().astype(np.float32)
+        return self.embed_tensors(*self._frame(image_bgr, dets)).cpu().numpy().astype(np.float32)
 
 
 def save_checkpoint(path, model: EmbeddingModel, cfg: EmbedderConfig, extra: dict | None = None) -> Path:

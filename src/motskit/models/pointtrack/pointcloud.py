@@ -105,13 +105,109 @@ def box_code(boxes: torch.Tensor, image_size: tuple[int, int], cfg: PointCloudCo
     return torch.cat([torch.sin(a), torch.cos(a)], dim=1)
 
 
-def _codes(device) -> torch.Tensor:
-    return torch.tensor(CATEGORY_CODES, dtype=torch.float32, device=device)
+class _Bitmaps:
+    """(M, H, W) bool masks as the point cloud builder reads them."""
+
+    def __init__(self, masks: torch.Tensor):
+        self.u8 = masks.view(torch.uint8) if masks.dtype == torch.bool else (masks != 0).view(torch.uint8)
+        self.shape, self.device = tuple(masks.shape), masks.device
+
+    def lookup(self, j: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
+        """Mask j[r]'s values (uint8 0/1) at flat pixel positions pix[r] -> pix.shape."""
+        hw = self.shape[1] * self.shape[2]
+        return self.u8.reshape(-1).index_select(0, (pix + (j * hw)[:, None]).reshape(-1)).view(pix.shape)
+
+    def boxes(self) -> torch.Tensor:
+        return mask_boxes(self.u8)
+
+    def box_stats(self, geo):
+        return _box_stats(self.u8, geo, self.device)
+
+    def region(self, j: int, a: int, b: int, c: int, d: int) -> torch.Tensor:
+        return self.u8[j, a:b, c:d]
+
+
+class RLEMasks:
+    """(M, H, W) masks as COCO run-length encodings, read by `build_point_clouds` without
+    decoding them: a pixel's value is the parity of the number of run ends up to its
+    column-major position (one search in the sorted run ends of all masks), and counts and
+    centres of mass come from closed-form sums over the runs of ones."""
+
+    def __init__(self, rles: list[dict], size: tuple[int, int], device="cpu"):
+        from motskit.data.rle_check import rle_runs
+
+        H, W = (int(v) for v in size)
+        self.shape, self.device = (len(rles), H, W), torch.device(device)
+        if any(not isinstance(r["counts"], (str, bytes)) for r in rles):  # uncompressed counts lists
+            from pycocotools import mask as mask_utils
+
+            rles = [r if isinstance(r["counts"], (str, bytes)) else mask_utils.frPyObjects(r, H, W) for r in rles]
+        self.rles = rles
+        runs, si = rle_runs([r["counts"] for r in rles])
+        m, hw = len(rles), H * W
+        first = np.searchsorted(si, np.arange(m + 1))  # run index where each mask starts
+        ends = np.cumsum(runs)
+        ends = ends - np.concatenate([[0], ends])[first[:-1]][si]  # per-mask run ends (column-major)
+        if m and (np.bincount(si, weights=runs, minlength=m) != hw).any():
+            raise ValueError(f"RLE runs do not cover {H}x{W}")
+        t = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.int64)).to(self.device)  # noqa: E731
+        self.ends = t(ends + si * hw)  # sorted over all masks
+        self.first = t(first)
+        self.local_ends, self.run_mask, self.runs = t(ends), t(si), t(runs)
+        self.run_index = t(np.arange(len(runs)) - first[:-1][si] if len(runs) else np.zeros(0))
+
+    def lookup(self, j: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
+        _, H, W = self.shape
+        y = torch.div(pix, W, rounding_mode="floor")
+        q = (pix - y * W) * H + y + (j * (H * W))[:, None]  # column-major position in the stack
+        r = torch.searchsorted(self.ends, q, right=True) - self.first[j][:, None]
+        return (r & 1).to(torch.uint8)
+
+    def boxes(self) -> torch.Tensor:
+        from motskit.data.masks import rle_boxes
+
+        return torch.from_numpy(rle_boxes(self.rles).astype(np.int64)).to(self.device)
+
+    def box_stats(self, geo):
+        """Counts and centres of the masks geo[:, 0] from the runs of ones: the sums of rows
+        and columns below a column-major position p = a H + b are F(p) = a H (H-1) / 2 +
+        b (b-1) / 2 and G(p) = H a (a-1) / 2 + a b."""
+        _, H, _ = self.shape
+        k = len(geo)
+        dev = self.device
+        sel = torch.tensor([g[0] for g in geo], dtype=torch.int64, device=dev)
+        ones = (self.run_index & 1) == 1
+        e = self.local_ends[ones]
+        s = e - self.runs[ones]
+        owner = self.run_mask[ones]
+
+        def fg(p):
+            a, b = torch.div(p, H, rounding_mode="floor"), p % H
+            return a * (H * (H - 1) // 2) + b * (b - 1) // 2, H * a * (a - 1) // 2 + a * b
+
+        fe, ge = fg(e)
+        fs, gs = fg(s)
+        m = self.shape[0]
+        z = torch.zeros(m, dtype=torch.int64, device=dev)
+        cnt = z.index_add(0, owner, e - s)[sel]
+        sy = z.index_add(0, owner, fe - fs)[sel]
+        sx = z.index_add(0, owner, ge - gs)[sel]
+        n = cnt.clamp(min=1).to(torch.float64)
+        if not k:
+            return cnt, n[:0], n[:0]
+        return cnt, sy.to(torch.float64) / n, sx.to(torch.float64) / n
+
+    def region(self, j: int, a: int, b: int, c: int, d: int) -> torch.Tensor:
+        W = self.shape[2]
+        yy, xx = torch.meshgrid(torch.arange(a, b, device=self.device), torch.arange(c, d, device=self.device),
+                                indexing="ij")
+        pix = (yy * W + xx).reshape(1, -1)
+        return self.lookup(torch.tensor([j], device=self.device), pix).view(b - a, d - c)
 
 
 def build_point_clouds(
     image: torch.Tensor,
-    masks: torch.Tensor,
+    masks,
     classes: torch.Tensor,
     cfg: PointCloudConfig,
     generator: torch.Generator | None = None,
@@ -125,8 +221,8 @@ def build_point_clouds(
 ) -> PointClouds:
     """Point clouds of objects `select` (default: all) of one frame.
 
-    image: (H, W, 3) uint8 or float (0..255) BGR, on the device. masks: (M, H, W) bool, all
-    instances of the frame (they define the environment labels). classes: (M,) KITTI MOTS
+    image: (H, W, 3) uint8 or float (0..255) BGR, on the device. masks: (M, H, W) bool (or
+    an RLEMasks), all instances of the frame (they define the environment labels). classes: (M,) KITTI MOTS
     class ids. generator: seeds the sampling (and the training jitter). boxes: (M, 4) tight
     boxes (x0, y0, x1, y1), exclusive, of all masks if known (e.g. from the RLEs; saves the
     pass over the masks). Injected samples instead of sampling: fg_pix / env_pix (K, n) flat
@@ -134,7 +230,7 @@ def build_point_clouds(
     env_idx (K, n) ranks into the pixel lists (the other one is drawn by `sample_ranks`).
     """
     dev = masks.device
-    if masks.dim() != 3 or image.shape[:2] != masks.shape[1:] or image.dim() != 3 or image.shape[2] != 3:
+    if len(masks.shape) != 3 or tuple(image.shape[:2]) != tuple(masks.shape[1:]) or image.dim() != 3 or image.shape[2] != 3:
         raise ValueError(f"image {tuple(image.shape)} and masks {tuple(masks.shape)} must be (H, W, 3) and (M, H, W)")
     m_all, H, W = masks.shape
     classes = torch.as_tensor(classes, device=dev).to(torch.int64).reshape(-1)
@@ -142,10 +238,10 @@ def build_point_clouds(
         raise ValueError(f"{len(classes)} classes for {m_all} masks")
     sel = torch.arange(m_all, device=dev) if select is None else torch.as_tensor(select, device=dev).to(torch.int64)
     k = len(sel)
-    u8 = masks.view(torch.uint8) if masks.dtype == torch.bool else (masks != 0).view(torch.uint8)
+    src = masks if isinstance(masks, RLEMasks) else _Bitmaps(masks)
 
     # tight boxes of all M masks: given (e.g. from the RLEs), or from one pass over the masks
-    boxes = mask_boxes(u8) if boxes is None else torch.as_tensor(boxes, device=dev).to(torch.int64).reshape(m_all, 4)
+    boxes = src.boxes() if boxes is None else torch.as_tensor(boxes, device=dev).to(torch.int64).reshape(m_all, 4)
     mb = boxes
     tb = boxes[sel]
     nonempty = (tb[:, 2] > tb[:, 0]) & (tb[:, 3] > tb[:, 1])
@@ -162,22 +258,24 @@ def build_point_clouds(
 
     # mask pixels and centre of mass from row / column sums over the tight boxes only
     geo = torch.stack([sel, y0, y0 + bh, x0, x1 + 1], 1).tolist()
-    fg_count, cy, cx = _box_stats(u8, geo, dev)
+    fg_count, cy, cx = src.box_stats(geo)
     env_count = ch * cw - fg_count
     injected_ranks = fg_idx is not None or env_idx is not None
     if injected_ranks:
-        fpix, epix, fg_idx, env_idx = _rank_pixels(u8, sel, cy0, cx0, ch, cw, nonempty, W, cfg, generator,
+        if not isinstance(src, _Bitmaps):
+            raise ValueError("injected ranks need bitmap masks (inject pixel positions with RLE masks)")
+        fpix, epix, fg_idx, env_idx = _rank_pixels(src.u8, sel, cy0, cx0, ch, cw, nonempty, W, cfg, generator,
                                                    fg_idx, env_idx)
     elif fg_pix is not None or env_pix is not None:
         if fg_pix is None or env_pix is None:
             raise ValueError("inject both fg_pix and env_pix")
         fpix = torch.as_tensor(fg_pix, device=dev).to(torch.int64)
         epix = torch.as_tensor(env_pix, device=dev).to(torch.int64)
-        _check_pixels(u8, sel, fpix, epix, (k, cfg.n_fg), (k, cfg.n_env), fg_count, env_count,
+        _check_pixels(src, sel, fpix, epix, (k, cfg.n_fg), (k, cfg.n_env), fg_count, env_count,
                       cy0, cy1, cx0, cx1, W)
     else:
         regions = torch.cat([torch.stack([y0, x0, bh, bw], 1), torch.stack([cy0, cx0, ch, cw], 1)])
-        fpix, epix = _accept_sample(u8, sel, regions, fg_count, env_count, cfg.n_fg, cfg.n_env, generator)
+        fpix, epix = _accept_sample(src, sel, regions, fg_count, env_count, cfg.n_fg, cfg.n_env, generator)
     if not injected_ranks:
         fg_idx = torch.full((k, cfg.n_fg), -1, dtype=torch.int64, device=dev)
         env_idx = torch.full((k, cfg.n_env), -1, dtype=torch.int64, device=dev)
@@ -205,12 +303,13 @@ def build_point_clouds(
         prio = torch.where(classes[pj] == own[pk], 3, torch.where(classes[pj] == IGNORE, 1, 2))
     else:
         prio = torch.where(classes[pj] == own[pk], 3, 0)
-    best = torch.zeros((k, cfg.n_env), dtype=torch.int64, device=dev)  # (K, n_env) best priority
+    best = torch.zeros((k, cfg.n_env), dtype=torch.uint8, device=dev)  # (K, n_env) best priority
     if len(pk):
-        hit = u8.reshape(-1).index_select(0, (epix[pk] + (pj * (H * W))[:, None]).reshape(-1)).view(len(pk), -1)
-        best.scatter_reduce_(0, pk[:, None].expand_as(hit), hit * prio[:, None], "amax")
-    code = _codes(dev)[torch.tensor([LABEL_BACKGROUND, LABEL_IGNORE, LABEL_OTHER_CLASS, LABEL_SAME_CLASS],
-                                    device=dev)][best]
+        hit = src.lookup(pj, epix[pk])
+        best.scatter_reduce_(0, pk[:, None].expand_as(hit), hit * prio.to(torch.uint8)[:, None], "amax")
+    table = torch.tensor([CATEGORY_CODES[c] for c in (LABEL_BACKGROUND, LABEL_IGNORE, LABEL_OTHER_CLASS,
+                                                      LABEL_SAME_CLASS)], dtype=torch.float32, device=dev)
+    code = table.index_select(0, best.reshape(-1).to(torch.int64)).view(k, -1, 3)
     fg_feat = torch.cat([col[:, :nf], dy[:, :nf], dx[:, :nf]], 2)
     env_feat = torch.cat([col[:, nf:], dy[:, nf:], dx[:, nf:], code], 2)
     # objects without mask / environment pixels: all-zero features (as PointTrack)
@@ -257,7 +356,7 @@ def _box_stats(u8, geo, dev):
 _EXACT_BELOW = 1 / 32
 
 
-def _accept_sample(u8, sel, regions, fg_count, env_count, n_fg, n_env, generator):
+def _accept_sample(src, sel, regions, fg_count, env_count, n_fg, n_env, generator):
     """Uniform samples with replacement of the mask pixels in each object's tight box and of
     the non-mask pixels in its grown box -> flat pixel positions (K, n_fg), (K, n_env).
 
@@ -268,16 +367,15 @@ def _accept_sample(u8, sel, regions, fg_count, env_count, n_fg, n_env, generator
     acceptance rate is below 1/32 are drawn from their exact pixel list; objects with no
     such pixel get their region's first pixel (their features are zeroed)."""
     k = len(sel)
-    fg = _accept_block(u8, sel, regions[:k], fg_count, n_fg, 1, generator)
-    env = _accept_block(u8, sel, regions[k:], env_count, n_env, 0, generator)
+    fg = _accept_block(src, sel, regions[:k], fg_count, n_fg, 1, generator)
+    env = _accept_block(src, sel, regions[k:], env_count, n_env, 0, generator)
     return fg, env
 
 
-def _accept_block(u8, sel, regions, good, n, want, generator):
-    dev = u8.device
+def _accept_block(src, sel, regions, good, n, want, generator):
+    dev = src.device
     k = len(sel)
-    _, H, W = u8.shape
-    flat = u8.reshape(-1)
+    W = src.shape[2]
     r0, c0, h, w = regions.unbind(1)
     base = r0 * W + c0
     p = good.to(torch.float64) / (h * w).clamp(min=1).to(torch.float64)
@@ -297,7 +395,7 @@ def _accept_block(u8, sel, regions, good, n, want, generator):
         q = torch.rand((len(todo), m), generator=generator, dtype=torch.float64, device=dev) * h[ix, None]
         row = q.floor()
         cand = (row * W + ((q - row) * w[ix, None]).floor()).to(torch.int64) + base[ix, None]
-        val = flat.index_select(0, (cand + (sel[ix] * (H * W))[:, None]).reshape(-1)).view(cand.shape)
+        val = src.lookup(sel[ix], cand)
         pos = torch.cumsum(val ^ flip if flip else val, 1, dtype=torch.int64)  # accepted so far
         done = (pos[:, -1] + filled[ix]).clamp(max=n)
         # slot of each candidate: its accepted rank, or column n (rejected, or beyond n)
@@ -312,7 +410,7 @@ def _accept_block(u8, sel, regions, good, n, want, generator):
         filled[ix] = done
     for s in exact.nonzero().reshape(-1).tolist():  # rare: thin masks in big boxes, exact lists
         a, b, hh, ww = (int(v) for v in regions[s])
-        pl = (u8[int(sel[s]), a:a + hh, b:b + ww].reshape(-1) == want).nonzero().reshape(-1)
+        pl = (src.region(int(sel[s]), a, a + hh, b, b + ww).reshape(-1) == want).nonzero().reshape(-1)
         r = sample_ranks(torch.tensor([len(pl)], device=dev), n, generator)[0]
         loc = pl[r]
         out[s, :n] = base[s] + torch.div(loc, ww, rounding_mode="floor") * W + loc % ww
@@ -335,16 +433,16 @@ def _rank_pixels(u8, sel, cy0, cx0, ch, cw, nonempty, W, cfg, generator, fg_idx,
     return fy * W + fx, ey * W + ex, sp["fg_idx"], sp["env_idx"]
 
 
-def _check_pixels(u8, sel, fpix, epix, fshape, eshape, fg_count, env_count, cy0, cy1, cx0, cx1, W):
+def _check_pixels(src, sel, fpix, epix, fshape, eshape, fg_count, env_count, cy0, cy1, cx0, cx1, W):
     if tuple(fpix.shape) != fshape or tuple(epix.shape) != eshape:
         raise ValueError(f"injected pixels {tuple(fpix.shape)}, {tuple(epix.shape)} != {fshape}, {eshape}")
-    hw = u8.shape[1] * u8.shape[2]
+    hw = src.shape[1] * src.shape[2]
     if (fpix < 0).any() or (fpix >= hw).any() or (epix < 0).any() or (epix >= hw).any():
         raise ValueError("injected pixels outside the image")
-    on = u8.reshape(-1)[fpix + (sel * hw)[:, None]] == 1
+    on = src.lookup(sel, fpix) == 1
     ey, ex = torch.div(epix, W, rounding_mode="floor"), epix % W
     inside = (ey >= cy0[:, None]) & (ey <= cy1[:, None]) & (ex >= cx0[:, None]) & (ex <= cx1[:, None])
-    off = (u8.reshape(-1)[epix + (sel * hw)[:, None]] == 0) & inside
+    off = (src.lookup(sel, epix) == 0) & inside
     if not (on | (fg_count == 0)[:, None]).all() or not (off | (env_count == 0)[:, None]).all():
         raise ValueError("injected pixels not on the objects' masks / environments")
 
@@ -405,19 +503,22 @@ def _sample_segments(buf, seg_start, area, ch, cw, cfg, generator, fg_idx=None, 
 
 def mask_boxes(u8: torch.Tensor) -> torch.Tensor:
     """(M, H, W) uint8 0/1 masks -> (M, 4) int64 tight boxes (x0, y0, x1, y1), exclusive;
-    zeros for empty masks. Row occupancy reads the rows as the widest integer words that
-    divide W (a word of 0/1 bytes is > 0 iff a byte is set); columns need a byte-wise max."""
+    zeros for empty masks. One pass over the masks for the occupied rows (read as the widest
+    integer words that divide W: a word of 0/1 bytes is > 0 iff a byte is set), then the
+    columns from each mask's band of occupied rows only."""
     m, H, W = u8.shape
     dev = u8.device
     u8 = u8.contiguous()
     word = next((d for d, nb in ((torch.int64, 8), (torch.int32, 4), (torch.int16, 2)) if W % nb == 0), None)
     rows = (u8.view(word) if word is not None else u8).amax(2) > 0  # (M, H)
-    cols = u8.amax(1) > 0  # (M, W)
     ar_h = torch.arange(H, device=dev)
+    y0 = torch.where(rows, ar_h, H).amin(1)
+    y1 = torch.where(rows, ar_h, -1).amax(1) + 1
+    band = torch.stack([y0, y1], 1).tolist()
+    cols = torch.stack([u8[j, a:b].amax(0) if b > a else u8.new_zeros(W) for j, (a, b) in enumerate(band)]) > 0
     ar_w = torch.arange(W, device=dev)
-    out = torch.stack([torch.where(cols, ar_w, W).amin(1), torch.where(rows, ar_h, H).amin(1),
-                       torch.where(cols, ar_w, -1).amax(1) + 1, torch.where(rows, ar_h, -1).amax(1) + 1], 1)
-    return torch.where(rows.any(1)[:, None], out, 0)
+    out = torch.stack([torch.where(cols, ar_w, W).amin(1), y0, torch.where(cols, ar_w, -1).amax(1) + 1, y1], 1)
+    return torch.where((y1 > y0)[:, None], out, 0)
 
 
 def _rowcol(pos, count, seg_start, cw, cy0, cx0):
@@ -426,10 +527,3 @@ def _rowcol(pos, count, seg_start, cw, cy0, cx0):
     p = torch.where(count[:, None] > 0, pos - seg_start[:, None], 0)
     r = p // cw[:, None]
     return cy0[:, None] + r, cx0[:, None] + (p - r * cw[:, None])
-
-
-def frame_tensors(image_bgr, masks, device) -> tuple[torch.Tensor, torch.Tensor]:
-    """numpy (H, W, 3) uint8 + (N, H, W) bool (or tensors) -> tensors on `device`."""
-    img = image_bgr if isinstance(image_bgr, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(image_bgr))
-    m = masks if isinstance(masks, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(masks, dtype=bool))
-    return img.to(device), m.to(device)
