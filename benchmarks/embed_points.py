@@ -10,6 +10,8 @@ time the embedding (point clouds + network) per frame of those sequences and for
 1242x375 frame, for the checkpoint's network and for the spec's full-width network
 (untrained; time only). The CPU default is the smallest n whose IDS is within 15% (or 2
 switches) of the best n (10% picked 1000+500 for 31 vs 35 IDS at 11x the time). Run with nice; the CPU is shared, so times are medians.
+Also printed: the embedding distance scale (same-id / other-id distance quantiles between
+consecutive frames, as stored in checkpoints by training) to check tracker thresholds against.
 """
 
 from __future__ import annotations
@@ -79,7 +81,7 @@ def main() -> None:
         res = track_and_evaluate(layout, seqs, emb, args.tracker)
         full = Embedder(full_model, full_cfg, "cpu", pts)
         rows.append({"n_fg": n, "n_env": pts.n_env, "IDS": res["IDS"], "AssA": res["AssA"],
-                     "car_IDS": res["car"]["IDS"], "ped_IDS": res["pedestrian"]["IDS"],
+                     "car_IDS": res["car"]["IDS"], "ped_IDS": res["pedestrian"]["IDS"], "distances": res["distances"],
                      "ms_frame": time_embed(emb, fimg, fdet), "ms_30": time_embed(emb, img, d30),
                      "ms_30_full_net": time_embed(full, img, d30, repeats=2 if n >= 512 else 3)})
         print(rows[-1], flush=True)
@@ -95,6 +97,10 @@ def main() -> None:
         print(f"{str(r['n_fg']) + '+' + str(r['n_env']):>14s} {r['IDS']:5d} {r['car_IDS']:5d} {r['ped_IDS']:5d} "
               f"{r['AssA']:6.3f} {r['ms_frame']:9.1f} {r['ms_30']:10.1f} {r['ms_30_full_net']:19.1f}")
     print(f"CPU default: {choice['n_fg']}+{choice['n_env']} (smallest count within 15% of the best IDS {best})")
+    d = choice["distances"]
+    print(f"embedding distance scale at {choice['n_fg']}+{choice['n_env']} (GT ids, consecutive frames, "
+          f"quantiles {d['quantiles']}): same id {d['same_id']['q']} ({d['same_id']['pairs']} pairs), "
+          f"other id of the class {d['other_id']['q']} ({d['other_id']['pairs']} pairs)")
     out = {"data": args.data, "embedder": args.embedder, "tracker": args.tracker, "geometry": geo, "rows": rows,
            "choice": [choice["n_fg"], choice["n_env"]]}
     p = Path(args.json)

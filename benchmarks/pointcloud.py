@@ -10,11 +10,14 @@ aspect, elliptic masks, some overlapping, some at the border), uint8 BGR image; 
 `--small-objects` (default 20, about what the pipeline sees per frame) at 128+64.
 
 Both sides get the image and the (N, H, W) masks and compute boxes, crops, centres, sampling
-and features. Two torch rows:
+and features. Torch rows:
   - "boxes from masks": the builder finds the boxes itself (one pass over all masks);
   - "boxes from RLEs": the embedder's path: the boxes come from the frame's RLEs (what the
     Detections container holds and the tracker uses anyway); the timed call includes
-    computing them from the RLEs (pycocotools toBbox), the RLE encoding itself is not timed.
+    computing them from the RLEs (pycocotools toBbox), the RLE encoding itself is not timed;
+  - "RLEs only" (no speedup column): the embedder's path for detections without bitmaps
+    (files, ground truth): the masks are read from the RLEs without decoding (RLEMasks,
+    built inside the timed call), while the reference would first need decoded bitmaps.
 Times are medians over interleaved repeats, with the load average next to them. The last
 line is `speedup: <numpy / torch (boxes from RLEs)>x` for --objects at 1000+500 on the CPU;
 the line before gives the same ratio with the boxes from the masks.
@@ -35,7 +38,7 @@ import torch
 from motskit.data import masks as mk
 from motskit.models.pointtrack.config import EmbedderConfig, PointCloudConfig, cpu_points
 from motskit.models.pointtrack.embedder import build_model
-from motskit.models.pointtrack.pointcloud import build_point_clouds
+from motskit.models.pointtrack.pointcloud import RLEMasks, build_point_clouds
 from motskit.models.pointtrack.pointcloud_ref import point_clouds_ref
 
 
@@ -78,9 +81,11 @@ def compare(img, masks, classes, cfg: PointCloudConfig, repeats: int, dev=torch.
     def rle_boxes():
         return torch.from_numpy(mk.rle_boxes(rles).astype(np.int64)).to(dev)
 
+    size = masks.shape[1:]
     runs = {
         "torch (boxes from masks)": lambda: build_point_clouds(it, mt, ct, cfg, g),
         "torch (boxes from RLEs)": lambda: build_point_clouds(it, mt, ct, cfg, g, boxes=rle_boxes()),
+        "torch (RLEs only)": lambda: build_point_clouds(it, RLEMasks(rles, size, dev), ct, cfg, g, boxes=rle_boxes()),
     }
     if dev.type == "cpu":
         runs = {"numpy reference (per object)": lambda: point_clouds_ref(img, masks, classes, cfg, rng=rng), **runs}
@@ -138,15 +143,15 @@ def main() -> None:
     print(f"1242x375 frames, torch threads {args.threads}, {platform.processor() or platform.machine()}, "
           f"load average {load0:.2f} -> {load1:.2f}")
     hdr = (f"| objects | points | mask px | numpy ref ms | torch, boxes from masks ms | torch, boxes from RLEs ms "
-           f"| speedup (masks) | speedup (RLE boxes) |")
+           f"| speedup (masks) | speedup (RLE boxes) | torch, RLEs only ms |")
     print(hdr)
-    print("|" + "---|" * 8)
+    print("|" + "---|" * 9)
     for r in rows:
         m = r["median_ms"]
         print(f"| {r['objects']} | {r['points'][0]}+{r['points'][1]} | {r['mask_pixels']} "
               f"| {m['numpy reference (per object)']:.2f} | {m['torch (boxes from masks)']:.2f} "
               f"| {m['torch (boxes from RLEs)']:.2f} | {r['speedup_boxes_from_masks']:.1f}x "
-              f"| {r['speedup_boxes_from_rles']:.1f}x |")
+              f"| {r['speedup_boxes_from_rles']:.1f}x | {m['torch (RLEs only)']:.2f} |")
     if gpu:
         for r in gpu:
             print(f"cuda {r['objects']} objects {r['points'][0]}+{r['points'][1]}: "

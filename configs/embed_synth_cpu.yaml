@@ -1,7 +1,8 @@
 # Class-conditioned variant (one network with a one-hot class input) for the comparison with
 # embed_synth_cpu_per_class.yaml (which gave the bundled weights); same data and budget:
 # a quarter of the spec's widths, 128 + 64 points, 16 tracks x 3 crops per class and step,
-# stopped after 12.5 minutes of the training loop.
+# stopped after 12.5 minutes (when this comparison ran, the cap covered the training loop
+# only; max_minutes now caps the whole run, validations included).
 # Data:  motskit synth --out /tmp/pt_synth --sequences 12 --frames 80 --scenario mixed --seed 7 --val-fraction 0.34
 # Train: OMP_NUM_THREADS=1 nice -n 10 motskit train embed --data /tmp/pt_synth --config configs/embed_synth_cpu.yaml --out /tmp/pt_run_cond
 embedder:

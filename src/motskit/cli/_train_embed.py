@@ -11,7 +11,7 @@ def register(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--device", default=None, help="torch device (overrides the config)")
     p.add_argument("--epochs", type=int, default=None, help="override the config's epochs")
-    p.add_argument("--max-minutes", type=float, default=None, help="stop after this much training time")
+    p.add_argument("--max-minutes", type=float, default=None, help="wall-clock cap of the whole run, loading and validations included")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
