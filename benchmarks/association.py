@@ -15,7 +15,7 @@ Sequences are split: `default` was tuned on the TUNE sequences only; the tables 
 others (REPORT). Timings: tracker.update per frame with masks already decoded (decoding
 reported separately), split into `feat ms` (mask crops, areas, centres of mass: touches every
 mask pixel) and `assoc ms` (prediction, gate, mask IoU, Hungarian, track update, disjoint
-output); a dense run overlays three car sequences for ~25-30 masks per frame.
+output); a dense run overlays four car sequences for ~30 masks per frame.
 
     python benchmarks/association.py [--quick] [--split report|tune|all] [--json FILE]
 """
@@ -319,7 +319,7 @@ def decode_ms(dets: dict[str, Sequence]) -> tuple[float, float]:
     return 1e3 * dt / max(n, 1)
 
 
-def dense_timing(root: Path, names=("0011", "0012", "0015"), start=100, frames=80, repeats=3) -> dict:
+def dense_timing(root: Path, names=("0011", "0012", "0014", "0015"), start=100, frames=80, repeats=3) -> dict:
     """ms/frame of tracker.update on ~30 real car masks per frame: frames t of several car
     sequences (same image size) overlaid and made disjoint, decoded beforehand; min over
     repeats per frame."""

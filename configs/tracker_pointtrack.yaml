@@ -6,6 +6,7 @@ car:
   iou_weight: 0.74
   centre_weight: 0.0
   threshold: 0.8166
+  cost_limit: 0.0
   min_iou: 0.0
   min_iou_max_gap: 0
   gate: false
@@ -17,6 +18,7 @@ car:
   iou_motion: false
   velocity_momentum: 0.5
   max_predict_gap: 30
+  birth_flow: 0
   keep_alive: 30
   birth_score: 0.0
   match_score: 0.0
@@ -33,6 +35,7 @@ pedestrian:
   iou_weight: 0.54
   centre_weight: 0.0
   threshold: 0.4799
+  cost_limit: 0.0
   min_iou: 0.0
   min_iou_max_gap: 0
   gate: false
@@ -44,6 +47,7 @@ pedestrian:
   iou_motion: false
   velocity_momentum: 0.5
   max_predict_gap: 30
+  birth_flow: 0
   keep_alive: 30
   birth_score: 0.0
   match_score: 0.0

@@ -112,6 +112,38 @@ def test_velocity_estimate_and_prediction():
     assert shift.tolist() == [12, 0]
 
 
+@pytest.mark.parametrize("birth_flow,same", [(3, True), (4, False), (0, False)])
+def test_birth_flow_new_track_starts_with_the_median_image_motion(birth_flow, same):
+    # A, B, C (10x10, y=5) move +4, +4, +1 in frame 1 and +8, +8, +2 in frame 2 (median
+    # (8, 0); the mean would be 6); D appears in frame 2 and moves +8 in frame 3 with the pan.
+    # Gate 0.5 size = 5 px, also for tracks seen once: D is found in frame 3 only if it was
+    # born with the flow (8, 0) as velocity, which needs >= birth_flow matched tracks seen in
+    # the previous frame (A, B, C: 3)
+    tr = Tracker(cfg(gate=True, gate_base=0.5, gate_new=0.5, gate_growth=0.0, motion=True, iou_motion=True,
+                     birth_flow=birth_flow))
+    tr.update(frame([(10, 5, 1), (40, 5, 1), (80, 5, 1)]))
+    tr.update(frame([(14, 5, 1), (44, 5, 1), (81, 5, 1)]))
+    tr.update(frame([(22, 5, 1), (52, 5, 1), (83, 5, 1), (10, 30, 1)]))
+    (d,) = [x for x in tr.tracks if x.track_id == 1004]
+    assert d.velocity == ((8.0, 0.0) if birth_flow == 3 else None)
+    out = tr.update(frame([(30, 5, 1), (60, 5, 1), (85, 5, 1), (18, 30, 1)]))
+    assert ids_of(out) == [1001, 1002, 1003, 1004 if same else 1005]
+
+
+def test_birth_flow_counts_only_tracks_seen_in_the_previous_frame():
+    # B is matched after a 2-frame gap: its displacement is not a one-frame flow sample, so
+    # only A and C count (2 < birth_flow 3) and the new track D gets no velocity
+    tr = Tracker(cfg(gate=True, gate_base=1.0, gate_growth=0.0, motion=True, birth_flow=3))
+    tr.update(frame([(10, 5, 1), (40, 5, 1), (70, 5, 1)]), frame=0)
+    tr.update(frame([(12, 5, 1), (72, 5, 1)]), frame=1)
+    tr.update(frame([(14, 5, 1), (44, 5, 1), (74, 5, 1), (10, 30, 1)]), frame=2)
+    (d,) = [x for x in tr.tracks if x.track_id == 1004]
+    assert d.velocity is None
+    tr.update(frame([(16, 5, 1), (46, 5, 1), (76, 5, 1), (50, 30, 1)]), frame=3)
+    (e,) = [x for x in tr.tracks if x.track_id == 1005]  # now all three count: median (2, 0)
+    assert e.velocity == (2.0, 0.0)
+
+
 # ---- mask IoU -------------------------------------------------------------------------
 
 
@@ -202,6 +234,37 @@ def test_hungarian_beats_greedy():
     assert sorted(A.solve(sim, np.ones((2, 2), bool))) == [(0, 1), (1, 0)]
     # invalid pairs are never returned, even when the assignment is forced through them
     assert A.solve(sim, np.array([[True, False], [False, False]])) == [(0, 0)]
+
+
+def test_cost_limit_does_not_force_a_chain_of_poor_pairs():
+    # rows = detections, columns = tracks. Good pairs (0,0), (1,1), (2,2) with sim 0.8; poor
+    # valid pairs (0,3), (1,0), (2,1), (3,2) with sim 0. Without a cost limit the Hungarian
+    # method matches every row, taking the chain of poor pairs (total 0) over the three good
+    # pairs (total 2.4, one row unmatched); with a cost limit each row and column may stay
+    # unmatched at cost limit / 2, and the good pairs win
+    sim = np.array([[0.8, 0.0, 0.0, 0.0],
+                    [0.0, 0.8, 0.0, 0.0],
+                    [0.0, 0.0, 0.8, 0.0],
+                    [0.0, 0.0, 0.0, 0.0]])
+    valid = np.array([[True, False, False, True],
+                      [True, True, False, False],
+                      [False, True, True, False],
+                      [False, False, True, False]])
+    assert sorted(A.solve(sim, valid)) == [(0, 3), (1, 0), (2, 1), (3, 2)]
+    assert sorted(A.solve(sim, valid, 0.05)) == [(0, 0), (1, 1), (2, 2)]
+    # a lone pair is taken only if its cost -sim is below the limit
+    assert A.solve(np.array([[-0.1]]), np.ones((1, 1), bool), 0.05) == []
+    assert A.solve(np.array([[-0.01]]), np.ones((1, 1), bool), 0.05) == [(0, 0)]
+
+
+@pytest.mark.parametrize("limit,ids", [(0.0, [1001, 1002]), (0.05, [1001, 1003]), (0.3, [1001, 1002])])
+def test_cost_limit_in_the_tracker_without_embeddings(limit, ids):
+    # 10x10 squares A (x=10) and B (x=40); in frame 1 A stays and B is replaced by a square
+    # at x=65: 25 px = 2.5 sizes from B, inside the 3-size gate, IoU 0, so its similarity is
+    # IoU - 0.1 * 2.5 = -0.25 (cost 0.25): taken without a limit or with a limit above 0.25
+    tr = Tracker(cfg(gate=True, gate_base=3.0, gate_growth=0.0, centre_weight=0.1, cost_limit=limit))
+    tr.update(frame([(10, 5, 1), (40, 5, 1)]))
+    assert ids_of(tr.update(frame([(10, 5, 1), (65, 5, 1)]))) == ids
 
 
 # ---- classes, lifecycle, ids -----------------------------------------------------------

@@ -78,15 +78,18 @@ def pairwise_iou(
     hit = (ix1 > ix0) & (iy1 > iy0)
     if candidates is not None:
         hit &= candidates
-    for i, j in zip(*np.nonzero(hit)):
-        x0, y0, x1, y1 = ix0[i, j], iy0[i, j], ix1[i, j], iy1[i, j]
-        ax, ay = boxes_a[i, 0], boxes_a[i, 1]
-        bx, by = bb[j, 0], bb[j, 1]
-        inter = np.count_nonzero(
-            crops_a[i][y0 - ay:y1 - ay, x0 - ax:x1 - ax] & crops_b[j][y0 - by:y1 - by, x0 - bx:x1 - bx]
-        )
-        if inter:
-            out[i, j] = inter / (areas_a[i] + areas_b[j] - inter)
+    ii, jj = np.nonzero(hit)
+    if not len(ii):
+        return out
+    # windows of the box overlaps in each crop's coordinates, as plain ints
+    wa = np.stack([iy0[ii, jj] - boxes_a[ii, 1], iy1[ii, jj] - boxes_a[ii, 1],
+                   ix0[ii, jj] - boxes_a[ii, 0], ix1[ii, jj] - boxes_a[ii, 0]], 1).tolist()
+    wb = np.stack([iy0[ii, jj] - bb[jj, 1], iy1[ii, jj] - bb[jj, 1],
+                   ix0[ii, jj] - bb[jj, 0], ix1[ii, jj] - bb[jj, 0]], 1).tolist()
+    inter = np.fromiter((np.count_nonzero(crops_a[i][a0:a1, b0:b1] & crops_b[j][c0:c1, d0:d1])
+                         for i, j, (a0, a1, b0, b1), (c0, c1, d0, d1) in zip(ii.tolist(), jj.tolist(), wa, wb)),
+                        dtype=np.float64, count=len(ii))
+    out[ii, jj] = inter / np.maximum(areas_a[ii] + areas_b[jj] - inter, 1)
     return out
 
 
@@ -104,25 +107,26 @@ def resolve_overlaps(crops, boxes, scores) -> dict[int, np.ndarray]:
     iy0 = np.maximum(boxes[:, None, 1], boxes[None, :, 1])
     ix1 = np.minimum(boxes[:, None, 2], boxes[None, :, 2])
     iy1 = np.minimum(boxes[:, None, 3], boxes[None, :, 3])
-    hit = (ix1 > ix0) & (iy1 > iy0)
-    np.fill_diagonal(hit, False)
-    if not hit.any():
-        return out
     order = np.argsort(-np.asarray(scores, dtype=np.float64), kind="stable")
     rank = np.empty(n, dtype=np.int64)
     rank[order] = np.arange(n)
-    for i, j in zip(*np.nonzero(hit)):
-        if rank[j] >= rank[i]:
-            continue  # only a higher-ranked j takes pixels from i
-        x0, y0, x1, y1 = ix0[i, j], iy0[i, j], ix1[i, j], iy1[i, j]
-        wi = (slice(y0 - boxes[i, 1], y1 - boxes[i, 1]), slice(x0 - boxes[i, 0], x1 - boxes[i, 0]))
-        wj = (slice(y0 - boxes[j, 1], y1 - boxes[j, 1]), slice(x0 - boxes[j, 0], x1 - boxes[j, 0]))
+    # only a higher-ranked j takes pixels from i (this also excludes i == j)
+    hit = (ix1 > ix0) & (iy1 > iy0) & (rank[None, :] < rank[:, None])
+    ii, jj = np.nonzero(hit)
+    if not len(ii):
+        return out
+    # windows of the box overlaps in each crop's coordinates, as plain ints
+    wi = np.stack([iy0[ii, jj] - boxes[ii, 1], iy1[ii, jj] - boxes[ii, 1],
+                   ix0[ii, jj] - boxes[ii, 0], ix1[ii, jj] - boxes[ii, 0]], 1).tolist()
+    wj = np.stack([iy0[ii, jj] - boxes[jj, 1], iy1[ii, jj] - boxes[jj, 1],
+                   ix0[ii, jj] - boxes[jj, 0], ix1[ii, jj] - boxes[jj, 0]], 1).tolist()
+    for i, j, (a0, a1, b0, b1), (c0, c1, d0, d1) in zip(ii.tolist(), jj.tolist(), wi, wj):
         ci = out.get(i, crops[i])
-        both = ci[wi] & crops[j][wj]
-        if both.any():
+        both = ci[a0:a1, b0:b1] & crops[j][c0:c1, d0:d1]
+        if np.count_nonzero(both):
             if i not in out:
                 ci = out[i] = crops[i].copy()
-            ci[wi] &= ~both
+            ci[a0:a1, b0:b1] &= ~both
     return out
 
 

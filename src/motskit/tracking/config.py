@@ -17,6 +17,12 @@ taken as 0: the distance term drops out, leaving its constant s * o. A pair is a
 sim > threshold, IoU >= min_iou and (if gate) it passes the centre-of-mass gate:
 |R(C_i) - predicted R(C_j)| <= size_j * (gate_base + gate_growth * (gap - 1)),
 size_j = sqrt(mask area), gap = frames since the track was last seen.
+With birth_flow, a new track starts with the frame's image flow as its velocity (under
+camera motion everything moves by about the same amount, so a track seen once is already
+predicted where the flow takes it, and gated with gate_base). With cost_limit (geometry-only;
+emb_cost_limit with embeddings) a pair is assigned only if its cost -sim is below the limit
+against both staying unmatched, so the Hungarian method never forces a chain of poor valid
+pairs just to match one more row.
 
 Embedding-aware rules (only when the detections and all of the class's matchable tracks
 have embeddings; geometry-only tracking is unchanged by them): a pair with D > emb_max_dist
@@ -49,6 +55,7 @@ class ClassParams:
     iou_weight: float = 1.0
     centre_weight: float = 0.0
     threshold: float = 0.0  # a pair is a candidate only if sim > threshold
+    cost_limit: float = 0.0  # without embeddings: pairs must cost (-sim) less than this vs both staying unmatched (0: off)
     min_iou: float = 0.0  # ... and IoU >= min_iou
     min_iou_max_gap: int = 0  # apply min_iou only to tracks last seen <= this many frames ago (0: all)
     # centre-of-mass gate (the seed paper's movement limit), in units of sqrt(mask area)
@@ -62,6 +69,10 @@ class ClassParams:
     iou_motion: bool = False  # IoU against the last mask shifted by velocity * gap
     velocity_momentum: float = 0.5  # EMA weight of the old velocity
     max_predict_gap: int = 30  # prediction is frozen beyond this many frames
+    # new tracks start with the image flow as velocity: the median displacement of the class's
+    # tracks matched in this frame and seen in the previous one, if there are >= birth_flow of
+    # them (0: off; the velocity stays unknown until the second hit and gate_new applies)
+    birth_flow: int = 0
     # lifecycle
     keep_alive: int = 30  # unmatched tracks stay matchable this many frames
     birth_score: float = 0.0  # unmatched detections start a track if score >= this
@@ -125,8 +136,16 @@ _DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, gate=True, motion=True, iou_mo
                    # --scenario crossing --seed 202` (4 x 80 frames), tested on seed 101.
                    emb_max_dist=2.0, emb_close=2.0, emb_close_gate=0.0, emb_cost_limit=2.5,
                    reid_keep_alive=60)
+# Cars (re-tuned geometry-only on the same TUNE sequences): new tracks start with the
+# frame's image flow as velocity (birth_flow), a tighter overlap rule (min_iou 0.05 against
+# the motion-shifted mask), no centre term, a gate that does not grow with the gap, a faster
+# velocity EMA, keep-alive 10 (the benchmark's occlusion gaps reach 10 frames), and a cost
+# limit (pairs are never forced: the Hungarian method on a square-ish matrix otherwise takes a
+# chain of poor valid pairs rather than leave one row unmatched). Tune-set HOTA 69.88 -> 74.27
+# (oracle 78.50).
 _DEF_CAR = dict(_DEF_COMMON, iou_weight=0.74 / 1.0091, threshold=0.8166 / 1.0091 - 8.8102,
-                min_iou=0.01, gate_max_area_ratio=0.0)
+                min_iou=0.05, gate_max_area_ratio=0.0, birth_flow=3, keep_alive=10, gate_growth=0.0,
+                velocity_momentum=0.3, centre_weight=0.0, cost_limit=0.05)
 _DEF_PED = dict(_DEF_COMMON, iou_weight=0.54 / 1.3438, threshold=0.4799 / 1.3438 - 9.4471,
                 min_iou=0.0, gate_max_area_ratio=3.0)
 
@@ -195,9 +214,11 @@ def validate(p: ClassParams, where: str) -> None:
         v = getattr(p, k)
         if not 0.0 <= v < 1.0:
             raise ValueError(f"{where}: {k} must be in [0, 1), got {v}")
-    for k in ("emb_max_dist", "emb_close", "emb_close_gate", "emb_cost_limit"):
+    for k in ("emb_max_dist", "emb_close", "emb_close_gate", "emb_cost_limit", "cost_limit"):
         if getattr(p, k) < 0:
             raise ValueError(f"{where}: {k} must be >= 0, got {getattr(p, k)}")
+    if p.birth_flow < 0:
+        raise ValueError(f"{where}: birth_flow must be >= 0, got {p.birth_flow}")
     if p.reid_keep_alive < 0:
         raise ValueError(f"{where}: reid_keep_alive must be >= 0, got {p.reid_keep_alive}")
     if p.reid_keep_alive > p.keep_alive and p.emb_close <= 0:

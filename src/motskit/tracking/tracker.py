@@ -3,13 +3,15 @@
 Per class (a car never takes a pedestrian's track), detections are matched to the class's
 active tracks with the Hungarian method on the similarity described in
 `motskit.tracking.config`, restricted to candidate pairs (threshold, minimum IoU and the
-centre-of-mass gate around a constant-velocity prediction). Matched tracks take the
-detection's mask, centre and (EMA of) embedding; unmatched detections with enough score
-start tracks; unmatched tracks stay matchable for `keep_alive` frames. With embeddings on
-both sides, the embedding-aware rules of `motskit.tracking.config` apply (distance veto,
-close pairs free of the geometric gates, re-identification up to `reid_keep_alive`, a cost
-limit on the assignment); without them nothing changes. Class 10 is never
-tracked. Everything is deterministic: no randomness, stable orders.
+centre-of-mass gate around a constant-velocity prediction), optionally with a cost limit
+so that no poor pair is forced (`cost_limit`). Matched tracks take the detection's mask,
+centre and (EMA of) embedding; unmatched detections with enough score start tracks (with
+`birth_flow`, moving at the median displacement of the class's tracks just matched: the
+image flow under camera motion); unmatched tracks stay matchable for `keep_alive` frames.
+With embeddings on both sides, the embedding-aware rules of `motskit.tracking.config` apply
+(distance veto, close pairs free of the geometric gates, re-identification up to
+`reid_keep_alive`, a cost limit on the assignment); without them nothing changes. Class 10
+is never tracked. Everything is deterministic: no randomness, stable orders.
 """
 
 from __future__ import annotations
@@ -88,8 +90,11 @@ class Tracker:
             horizon = max(p.keep_alive, p.reid_keep_alive) if emb is not None else p.keep_alive
             tracks = [tr for tr in self.tracks if tr.cls == c and t - tr.last_frame <= horizon]
             matched_d = set()
+            born_v = None
             if len(di) and tracks:
                 pairs = self._associate(t, p, tracks, di, sel, crops, boxes, areas, centres, emb)
+                if p.birth_flow > 0:
+                    born_v = self._flow(t, pairs, tracks, centres[di], p.birth_flow)
                 for a, b in pairs:
                     k = int(di[a])
                     tr = tracks[b]
@@ -106,7 +111,7 @@ class Tracker:
                     continue
                 tr = Track(c, np.ascontiguousarray(crops[k]), boxes[k].copy(), int(areas[k]),
                            (float(centres[k, 0]), float(centres[k, 1])), t,
-                           None if emb is None else np.asarray(emb[sel[k]], dtype=np.float64))
+                           None if emb is None else np.asarray(emb[sel[k]], dtype=np.float64), velocity=born_v)
                 if p.min_hits <= 1:
                     tr.track_id = self._new_id(c)
                     ids[sel[k]] = tr.track_id
@@ -159,13 +164,25 @@ class Tracker:
         res = Detections(h, w, out.classes, out.scores, out.ids, rles=rles, bitmaps=bms, embeddings=out.embeddings)
         return res if keep.all() else res.select(keep)
 
+    @staticmethod
+    def _flow(t, pairs, tracks, det_centres, min_tracks):
+        """Median displacement (the image flow) of the matched tracks seen in the previous
+        frame, when there are at least min_tracks of them; else None."""
+        prev = [(a, b) for a, b in pairs if tracks[b].last_frame == t - 1]
+        if len(prev) < min_tracks:
+            return None
+        was = np.array([tracks[b].centre for _, b in prev], dtype=np.float64)
+        m = np.median(det_centres[[a for a, _ in prev]] - was, axis=0)
+        return (float(m[0]), float(m[1]))
+
     def _associate(self, t, p, tracks, di, sel, crops, boxes, areas, centres, emb):
         m = len(tracks)
         # constant-velocity prediction of centre, scale and mask shift, vectorised over tracks
         last = np.fromiter((tr.last_frame for tr in tracks), dtype=np.float64, count=m)
         gap = t - last
         tc = np.array([tr.centre for tr in tracks], dtype=np.float64).reshape(m, 2)
-        tsize = np.sqrt(np.maximum(np.fromiter((tr.area for tr in tracks), dtype=np.float64, count=m), 1.0))
+        ta = np.fromiter((tr.area for tr in tracks), dtype=np.float64, count=m)
+        tsize = np.sqrt(np.maximum(ta, 1.0))
         has_v = np.fromiter((tr.velocity is not None for tr in tracks), dtype=bool, count=m)
         pc, psize, shift = tc, tsize, None
         if p.motion and has_v.any():
@@ -206,19 +223,17 @@ class Tracker:
                 inside |= close & ((dist <= p.emb_close_gate * limit[None, :]) if p.emb_close_gate > 0 else True)
             valid &= inside
         if p.gate_max_area_ratio > 0:
-            ta = np.array([tr.area for tr in tracks], dtype=np.float64)
             r = areas[di][:, None] / ta[None, :]
             valid &= (r <= p.gate_max_area_ratio) & (r >= 1.0 / p.gate_max_area_ratio) | close
         tb = np.array([tr.box for tr in tracks], dtype=np.int64).reshape(m, 4)
-        ta_i = np.array([tr.area for tr in tracks], dtype=np.int64)
-        iou = A.pairwise_iou([crops[k] for k in di], boxes[di], areas[di],
-                             [tr.crop for tr in tracks], tb, ta_i, shift, candidates=valid)
+        iou = A.pairwise_iou([crops[k] for k in di], boxes[di], areas[di], [tr.crop for tr in tracks],
+                             tb, ta.astype(np.int64), shift, candidates=valid)
         sim = A.similarity(p, iou, dists, dist / np.maximum(psize, 1.0)[None, :])
         valid &= sim > p.threshold
         if p.min_iou > 0:
             need = np.ones(m, dtype=bool) if p.min_iou_max_gap <= 0 else gap <= p.min_iou_max_gap
             valid &= (iou >= p.min_iou) | ~need[None, :] | close
-        return A.solve(sim, valid, p.emb_cost_limit if dists is not None else 0.0)
+        return A.solve(sim, valid, p.emb_cost_limit if dists is not None else p.cost_limit)
 
     @staticmethod
     def _subset(dets: Detections, idx: np.ndarray) -> Detections:
