@@ -2,7 +2,7 @@
 reference (as PointTrack did it), in one run; plus the embedding network's forward time.
 
     .venv/bin/python benchmarks/pointcloud.py [--objects 30] [--small-objects 20] [--repeats 15]
-        [--threads 1] [--json benchmarks/results/pointcloud.json]
+        [--threads 1] [--json benchmarks/results/pointcloud.json] [--data ROOT --seq 0000 --frames 10]
 
 Scenes: KITTI-like objects on a 1242x375 frame (heights log-uniform 15..180 px, car/pedestrian
 aspect, elliptic masks, some overlapping, some at the border), uint8 BGR image; `--objects`
@@ -18,6 +18,8 @@ and features. Torch rows:
   - "RLEs only" (no speedup column): the embedder's path for detections without bitmaps
     (files, ground truth): the masks are read from the RLEs without decoding (RLEMasks,
     built inside the timed call), while the reference would first need decoded bitmaps.
+With --data: GT frames of a KITTI MOTS root as the pipeline benchmark sees them (RLE-only
+detections, ~20 objects) at the CPU default counts (see `frames_case`).
 Times are medians over interleaved repeats, with the load average next to them. The last
 line is `speedup: <numpy / torch (boxes from RLEs)>x` for --objects at 1000+500 on the CPU;
 the line before gives the same ratio with the boxes from the masks.
@@ -96,7 +98,54 @@ def compare(img, masks, classes, cfg: PointCloudConfig, repeats: int, dev=torch.
     for _ in range(repeats):
         for k, f in runs.items():
             times[k].append(timed(f, sync))
-    return {k: float(np.median(v)) * 1e3 for k, v in times.items()}
+    return {k: float(np.median(v)) * 1e3 for k, v in times.items()}, {k: float(np.min(v)) * 1e3 for k, v in times.items()}
+
+
+def frames_case(root, seq, n_frames, cfg, repeats) -> dict:
+    """The pipeline's case on real frames of a KITTI MOTS root (GT masks as RLE-only
+    Detections, ignore regions dropped, ~20 objects): per frame, the medians of the numpy
+    reference (on decoded bitmaps), the torch builder on the same bitmaps, the torch builder
+    on the RLEs (no decoding; what the embedder does with RLE-only detections), and the RLE
+    decode itself; averaged over the frames."""
+    from motskit.data.classes import IGNORE
+    from motskit.data.kitti_mots import KittiMOTSLayout
+
+    lay = KittiMOTSLayout(root)
+    gt = lay.load_gt(seq)
+    ts = sorted(gt.frames)[:n_frames]
+    acc = {k: [] for k in ("decode", "numpy reference (per object)", "torch (boxes from RLEs)", "torch (RLEs only)")}
+    n_obj = []
+    g = torch.Generator().manual_seed(0)
+    for t in ts:
+        d = gt.frames[t].select(gt.frames[t].classes != IGNORE)
+        if not len(d):
+            continue
+        n_obj.append(len(d))
+        img = lay.read_image(seq, t)
+        rles = d.get_rles()
+        bm = mk.decode(rles, (d.height, d.width))
+        it, mt, ct = torch.from_numpy(img), torch.from_numpy(bm), torch.from_numpy(d.classes)
+        rng = np.random.default_rng(t)
+        runs = {
+            "decode": lambda: mk.decode(rles, (d.height, d.width)),
+            "numpy reference (per object)": lambda: point_clouds_ref(img, bm, d.classes, cfg, rng=rng),
+            "torch (boxes from RLEs)": lambda: build_point_clouds(
+                it, mt, ct, cfg, g, boxes=torch.from_numpy(mk.rle_boxes(rles).astype(np.int64))),
+            "torch (RLEs only)": lambda: build_point_clouds(
+                it, RLEMasks(rles, (d.height, d.width)), ct, cfg, g,
+                boxes=torch.from_numpy(mk.rle_boxes(rles).astype(np.int64))),
+        }
+        for f in runs.values():
+            f()
+        tt = {k: [] for k in runs}
+        for _ in range(max(3, repeats // 3)):
+            for k, f in runs.items():
+                tt[k].append(timed(f))
+        for k in runs:
+            acc[k].append(float(np.median(tt[k])) * 1e3)
+    out = {k: float(np.mean(v)) for k, v in acc.items()}
+    return {"data": str(root), "sequence": seq, "frames": len(n_obj), "objects_mean": float(np.mean(n_obj)),
+            "points": [cfg.n_fg, cfg.n_env], "mean_of_median_ms": out}
 
 
 def main() -> None:
@@ -106,6 +155,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (numpy is single-threaded)")
     ap.add_argument("--json", default="benchmarks/results/pointcloud.json")
+    ap.add_argument("--data", default=None, help="also time GT frames of this KITTI MOTS root (RLE-only detections)")
+    ap.add_argument("--seq", default="0000")
+    ap.add_argument("--frames", type=int, default=10)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     paper, small = PointCloudConfig(), cpu_points()
@@ -114,18 +166,20 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     rows = []
     for n, cfg, (img, masks, classes) in cases:
-        med = compare(img, masks, classes, cfg, args.repeats)
+        med, low = compare(img, masks, classes, cfg, args.repeats)
         ref = med["numpy reference (per object)"]
         rows.append({"objects": n, "points": [cfg.n_fg, cfg.n_env], "mask_pixels": int(masks.sum()), "median_ms": med,
+                     "min_ms": low, "speedup_rle_boxes_of_minima": low["numpy reference (per object)"] / low["torch (boxes from RLEs)"],
                      "speedup_boxes_from_masks": ref / med["torch (boxes from masks)"],
                      "speedup_boxes_from_rles": ref / med["torch (boxes from RLEs)"]})
+    frames = frames_case(args.data, args.seq, args.frames, small, args.repeats) if args.data else None
     load1 = os.getloadavg()[0]
 
     gpu = []  # the GPU figure when there is one
     if torch.cuda.is_available():
         for n, cfg, (img, masks, classes) in cases:
             gpu.append({"objects": n, "points": [cfg.n_fg, cfg.n_env],
-                        "median_ms": compare(img, masks, classes, cfg, args.repeats, torch.device("cuda"))})
+                        "median_ms": compare(img, masks, classes, cfg, args.repeats, torch.device("cuda"))[0]})
 
     # embedding network forward for the --objects objects (one per-class model; eval mode)
     img, masks, classes = big
@@ -158,16 +212,27 @@ def main() -> None:
                   + ", ".join(f"{k} {v:.2f} ms" for k, v in r["median_ms"].items()))
     else:
         print("GPU: not measured (no CUDA device)")
+    if frames:
+        m = frames["mean_of_median_ms"]
+        ref, rb, ro, dec = (m[k] for k in ("numpy reference (per object)", "torch (boxes from RLEs)",
+                                           "torch (RLEs only)", "decode"))
+        print(f"GT frames {frames['data']}/{frames['sequence']}: {frames['frames']} frames, "
+              f"{frames['objects_mean']:.1f} objects, {frames['points'][0]}+{frames['points'][1]} points, mean of "
+              f"per-frame medians: numpy reference {ref:.2f} ms (+ RLE decode {dec:.2f} ms); torch on the "
+              f"bitmaps {rb:.2f} ms ({ref / rb:.1f}x); torch on the RLEs, no decode, {ro:.2f} ms "
+              f"({(ref + dec) / ro:.1f}x against reference + decode)")
     print(f"embedding network, {args.objects} objects (median ms): "
           + ", ".join(f"{k} {v:.1f}" for k, v in net_rows))
     head = rows[0]
-    out = {"rows": rows, "gpu": gpu, "network_ms": dict(net_rows), "threads": args.threads,
+    out = {"rows": rows, "gt_frames": frames, "gpu": gpu, "network_ms": dict(net_rows), "threads": args.threads,
            "load_average": [load0, load1], "speedup": head["speedup_boxes_from_rles"],
            "speedup_boxes_from_masks": head["speedup_boxes_from_masks"], "torch": torch.__version__,
            "platform": platform.platform()}
     p = Path(args.json)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(out, indent=2))
+    print(f"ratio of the minima (less sensitive to a shared CPU): " + ", ".join(
+        f"{r['objects']} obj {r['points'][0]}+{r['points'][1]} {r['speedup_rle_boxes_of_minima']:.1f}x" for r in rows))
     print(f"speedup with the boxes from the masks: {head['speedup_boxes_from_masks']:.1f}x")
     print(f"speedup: {head['speedup_boxes_from_rles']:.1f}x")
 

@@ -118,5 +118,7 @@ class TrainConfig:
 def cpu_points() -> PointCloudConfig:
     """CPU default point counts, chosen with benchmarks/embed_points.py on held-out synthetic
     crossing sequences: 128 + 64 gave 35 IDS at 13 ms/frame (20 objects) against 31 IDS at
-    146 ms for 1000 + 500 and 123 IDS without embeddings."""
+    146 ms for 1000 + 500 and 123 IDS without embeddings; re-run with the acceptance sampler
+    (results/embed_points.txt): 29 IDS at 128 + 64, 32..44 for the other counts (a few
+    switches of noise from the sampled points), so 128 + 64 stays."""
     return PointCloudConfig(n_fg=128, n_env=64)

@@ -378,6 +378,7 @@ def _accept_block(src, sel, regions, good, n, want, generator):
     W = src.shape[2]
     r0, c0, h, w = regions.unbind(1)
     base = r0 * W + c0
+    hf, wf, basef = h.to(torch.float64), w.to(torch.float64), base.to(torch.float64)
     p = good.to(torch.float64) / (h * w).clamp(min=1).to(torch.float64)
     out = base[:, None].repeat(1, n + 1)  # column n: where rejected candidates go
     exact = (good > 0) & (p < _EXACT_BELOW)
@@ -392,9 +393,10 @@ def _accept_block(src, sel, regions, good, n, want, generator):
         # candidates: ~3 sigma more than the neediest object's expectation, capped at 2.5 n
         rem = (n - filled[ix]).to(torch.float64)
         m = int(min(float(((rem + 3 * rem.sqrt() + 4) / p[ix]).max()), 2.5 * n + 64))
-        q = torch.rand((len(todo), m), generator=generator, dtype=torch.float64, device=dev) * h[ix, None]
+        q = torch.rand((len(todo), m), generator=generator, dtype=torch.float64, device=dev).mul_(hf[ix, None])
         row = q.floor()
-        cand = (row * W + ((q - row) * w[ix, None]).floor()).to(torch.int64) + base[ix, None]
+        col = q.sub_(row).mul_(wf[ix, None]).floor_()  # the fraction is uniform too: the column
+        cand = col.add_(row, alpha=W).add_(basef[ix, None]).to(torch.int64)  # exact below 2^53
         val = src.lookup(sel[ix], cand)
         pos = torch.cumsum(val ^ flip if flip else val, 1, dtype=torch.int64)  # accepted so far
         done = (pos[:, -1] + filled[ix]).clamp(max=n)
