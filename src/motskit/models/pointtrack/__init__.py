@@ -8,7 +8,7 @@ triplets, and the `Embedder` the tracker uses.
 from motskit.models.pointtrack.config import EmbedderConfig, NetworkConfig, PointCloudConfig, TrainConfig
 from motskit.models.pointtrack.embedder import Embedder, load_embedder, save_checkpoint
 from motskit.models.pointtrack.network import EmbeddingModel, PointTrackNet
-from motskit.models.pointtrack.pointcloud import PointClouds, build_point_clouds
+from motskit.models.pointtrack.pointcloud import PointClouds, RLEMasks, build_point_clouds
 
 __all__ = ["Embedder", "EmbedderConfig", "EmbeddingModel", "NetworkConfig", "PointCloudConfig", "PointClouds",
-           "PointTrackNet", "TrainConfig", "build_point_clouds", "load_embedder", "save_checkpoint"]
+           "PointTrackNet", "RLEMasks", "TrainConfig", "build_point_clouds", "load_embedder", "save_checkpoint"]

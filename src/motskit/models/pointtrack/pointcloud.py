@@ -23,6 +23,9 @@ the other masks at the sampled pixels. Samples are returned as flat pixel positi
 (`fg_pix`, `env_pix`: y * W + x) and can be injected back; ranks into the row-major pixel
 lists (`fg_idx`, `env_idx`, as the numpy reference takes them) can be injected too, which
 samples nothing (`sample_ranks`) and is how the tests compare object by object.
+
+Masks are (M, H, W) bool tensors or `RLEMasks` (the frame's RLEs, read without decoding:
+the same seed gives the same points either way).
 """
 
 from __future__ import annotations
