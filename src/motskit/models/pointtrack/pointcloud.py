@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from torch.nn.utils.rnn import pad_sequence
 
 from motskit.data.classes import IGNORE
 from motskit.models.pointtrack.config import (
@@ -345,12 +344,18 @@ def _box_stats(u8, geo, dev):
         v = u8[j, a:b, c:d]
         rows.append(v.sum(1, dtype=torch.int32))
         cols.append(v.sum(0, dtype=torch.int32))
-    g = torch.tensor(geo, dtype=torch.int64, device=dev)
-    rs = pad_sequence(rows, batch_first=True).to(torch.int64)  # (K, max h), zero padded
-    cs = pad_sequence(cols, batch_first=True).to(torch.int64)
-    cnt = rs.sum(1)
-    sy = (rs * torch.arange(rs.shape[1], device=dev)).sum(1) + cnt * g[:, 1]
-    sx = (cs * torch.arange(cs.shape[1], device=dev)).sum(1) + cnt * g[:, 3]
+    g = np.asarray(geo, dtype=np.int64).reshape(k, 5)
+    # segment ids and absolute row / column of every row / column sum, built on the host
+    nr, nc = g[:, 2] - g[:, 1], g[:, 4] - g[:, 3]
+    seg_r, seg_c = np.repeat(np.arange(k), nr), np.repeat(np.arange(k), nc)
+    r_abs = np.arange(nr.sum()) - np.repeat(np.cumsum(nr) - nr - g[:, 1], nr)
+    c_abs = np.arange(nc.sum()) - np.repeat(np.cumsum(nc) - nc - g[:, 3], nc)
+    seg_r, seg_c, r_abs, c_abs = (torch.from_numpy(x).to(dev) for x in (seg_r, seg_c, r_abs, c_abs))
+    rv, cv = torch.cat(rows).to(torch.int64), torch.cat(cols).to(torch.int64)
+    z = torch.zeros(k, dtype=torch.int64, device=dev)
+    cnt = z.index_add(0, seg_r, rv)
+    sy = z.index_add(0, seg_r, rv * r_abs)
+    sx = z.index_add(0, seg_c, cv * c_abs)
     n = cnt.clamp(min=1).to(torch.float64)
     return cnt, sy.to(torch.float64) / n, sx.to(torch.float64) / n
 
