@@ -398,9 +398,10 @@ def _accept_block(src, sel, regions, good, n, want, generator):
             break
         every = len(todo) == k
         ix = slice(None) if every else todo
-        # candidates: ~3 sigma more than the neediest object's expectation, capped at 2.5 n
-        rem = (n - filled[ix]).to(torch.float64)
-        m = int(min(float(((rem + 3 * rem.sqrt() + 4) / p[ix]).max()), 2.5 * n + 64))
+        # candidates: the neediest object's expectation plus ~4 sigma of its accepted
+        # count (a second round is rare), capped at 2.5 n
+        rem, pt = (n - filled[ix]).to(torch.float64), p[ix]
+        m = int(min(float(((rem + 4 * (rem * (1 - pt)).sqrt() + 4) / pt).max()), 2.5 * n + 64))
         q = torch.rand((len(todo), m), generator=generator, dtype=torch.float64, device=dev).mul_(hf[ix, None])
         row = q.floor()
         col = q.sub_(row).mul_(wf[ix, None]).floor_()  # the fraction is uniform too: the column
