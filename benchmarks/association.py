@@ -319,7 +319,7 @@ def decode_ms(dets: dict[str, Sequence]) -> tuple[float, float]:
     return 1e3 * dt / max(n, 1)
 
 
-def dense_timing(root: Path, names=("0011", "0012", "0014", "0015"), start=100, frames=80, repeats=3) -> dict:
+def dense_timing(root: Path, names=("0011", "0012", "0014", "0015"), start=100, frames=80, repeats=5) -> dict:
     """ms/frame of tracker.update on ~30 real car masks per frame: frames t of several car
     sequences (same image size) overlaid and made disjoint, decoded beforehand; min over
     repeats per frame."""
@@ -418,7 +418,7 @@ def main(argv=None) -> int:
         dt = dense_timing(Path(a.root))
         out["dense_timing"] = dt
         print(f"dense timing: {dt['objects_per_frame']:.1f} real car masks/frame (car {'+'.join(dt['sequences'])} "
-              f"overlaid, frames {dt['frames']}, decoded beforehand, min of 3 runs per frame), ms/frame:")
+              f"overlaid, frames {dt['frames']}, decoded beforehand, min of 5 runs per frame), ms/frame:")
         print(f"{'method':<14}{'features':>10}{'associate':>10}")
         for k in dt["associate_ms"]:
             print(f"{k:<14}{dt['features_ms'][k]:>10.3f}{dt['associate_ms'][k]:>10.3f}")

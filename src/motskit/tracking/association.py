@@ -56,40 +56,46 @@ def boxes_of(det) -> np.ndarray:
 
 
 def pairwise_iou(
-    crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=None, candidates=None
+    crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=None, candidates=None, at_least=None
 ) -> np.ndarray:
     """IoU of masks a_i and b_j, with b_j moved by the integer shift_b[j] = (dx, dy).
 
     candidates: optional (Na, Nb) bool; IoU is computed only there (0 elsewhere).
+    at_least: optional (Na, Nb) floats; pairs whose IoU cannot reach it (bounded by the box
+    overlap: intersection <= min(overlap area, area_a, area_b)) are skipped (0), as a caller
+    that rejects IoU < at_least would reject them anyway.
     """
     na, nb = len(crops_a), len(crops_b)
     out = np.zeros((na, nb), dtype=np.float64)
     if na == 0 or nb == 0:
         return out
-    bb = boxes_b.copy()
+    if candidates is None:
+        ii, jj = np.divmod(np.arange(na * nb), nb)
+    else:
+        ii, jj = np.nonzero(candidates)
+    ba = boxes_a[ii]
+    bb = boxes_b[jj]
     if shift_b is not None:
-        s = np.asarray(shift_b, dtype=np.int64)
-        bb[:, [0, 2]] += s[:, :1]
-        bb[:, [1, 3]] += s[:, 1:2]
-    ix0 = np.maximum(boxes_a[:, None, 0], bb[None, :, 0])
-    iy0 = np.maximum(boxes_a[:, None, 1], bb[None, :, 1])
-    ix1 = np.minimum(boxes_a[:, None, 2], bb[None, :, 2])
-    iy1 = np.minimum(boxes_a[:, None, 3], bb[None, :, 3])
-    hit = (ix1 > ix0) & (iy1 > iy0)
-    if candidates is not None:
-        hit &= candidates
-    ii, jj = np.nonzero(hit)
-    if not len(ii):
+        s = np.asarray(shift_b, dtype=np.int64)[jj]
+        bb = bb + np.concatenate([s, s], axis=1)
+    # box overlaps of the pairs, only where the boxes intersect
+    lo = np.maximum(ba[:, :2], bb[:, :2])
+    hi = np.minimum(ba[:, 2:], bb[:, 2:])
+    hit = (hi > lo).all(1)
+    aa, ab = areas_a[ii], areas_b[jj]
+    if at_least is not None:
+        ub = np.minimum((hi - lo).prod(1), np.minimum(aa, ab))
+        hit &= ub >= at_least[ii, jj] * (aa + ab - ub)
+    if not hit.any():
         return out
-    # windows of the box overlaps in each crop's coordinates, as plain ints
-    wa = np.stack([iy0[ii, jj] - boxes_a[ii, 1], iy1[ii, jj] - boxes_a[ii, 1],
-                   ix0[ii, jj] - boxes_a[ii, 0], ix1[ii, jj] - boxes_a[ii, 0]], 1).tolist()
-    wb = np.stack([iy0[ii, jj] - bb[jj, 1], iy1[ii, jj] - bb[jj, 1],
-                   ix0[ii, jj] - bb[jj, 0], ix1[ii, jj] - bb[jj, 0]], 1).tolist()
+    ii, jj, ba, bb, lo, hi, aa, ab = (x[hit] for x in (ii, jj, ba, bb, lo, hi, aa, ab))
+    # windows of the box overlaps in each crop's coordinates (y0, y1, x0, x1), as plain ints
+    wa = np.stack([lo[:, 1] - ba[:, 1], hi[:, 1] - ba[:, 1], lo[:, 0] - ba[:, 0], hi[:, 0] - ba[:, 0]], 1).tolist()
+    wb = np.stack([lo[:, 1] - bb[:, 1], hi[:, 1] - bb[:, 1], lo[:, 0] - bb[:, 0], hi[:, 0] - bb[:, 0]], 1).tolist()
     inter = np.fromiter((np.count_nonzero(crops_a[i][a0:a1, b0:b1] & crops_b[j][c0:c1, d0:d1])
                          for i, j, (a0, a1, b0, b1), (c0, c1, d0, d1) in zip(ii.tolist(), jj.tolist(), wa, wb)),
                         dtype=np.float64, count=len(ii))
-    out[ii, jj] = inter / np.maximum(areas_a[ii] + areas_b[jj] - inter, 1)
+    out[ii, jj] = inter / np.maximum(aa + ab - inter, 1)
     return out
 
 
@@ -163,6 +169,18 @@ def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[t
     if sim.size == 0 or not valid.any():
         return []
     # only rows/cols with at least one valid pair take part (smaller problem, same optimum)
+    # a valid pair alone in its row and its column interacts with no other pair: take it
+    # directly (if it beats staying unmatched), and solve the rest
+    rs, cs = valid.sum(1), valid.sum(0)
+    alone = valid & (rs == 1)[:, None] & (cs == 1)[None, :]
+    out = []
+    if alone.any():
+        ar, ac = np.nonzero(alone)
+        ok = -sim[ar, ac] < cost_limit if cost_limit > 0 else np.ones(len(ar), dtype=bool)
+        out = [(int(a), int(b)) for a, b in zip(ar[ok], ac[ok])]
+        valid = valid & ~alone
+        if not valid.any():
+            return out
     rows = np.flatnonzero(valid.any(1))
     cols = np.flatnonzero(valid.any(0))
     s = sim[np.ix_(rows, cols)]
@@ -181,4 +199,4 @@ def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[t
     else:
         r, c = linear_sum_assignment(cost)
     keep = v[r, c]
-    return [(int(rows[a]), int(cols[b])) for a, b in zip(r[keep], c[keep])]
+    return sorted(out + [(int(rows[a]), int(cols[b])) for a, b in zip(r[keep], c[keep])])

@@ -226,13 +226,17 @@ class Tracker:
             r = areas[di][:, None] / ta[None, :]
             valid &= (r <= p.gate_max_area_ratio) & (r >= 1.0 / p.gate_max_area_ratio) | close
         tb = np.array([tr.box for tr in tracks], dtype=np.int64).reshape(m, 4)
+        need = None
+        if p.min_iou > 0:  # pairs that must overlap by min_iou (IoU skipped where it cannot)
+            need = np.ones(m, dtype=bool) if p.min_iou_max_gap <= 0 else gap <= p.min_iou_max_gap
+            need = need[None, :] & ~close
         iou = A.pairwise_iou([crops[k] for k in di], boxes[di], areas[di], [tr.crop for tr in tracks],
-                             tb, ta.astype(np.int64), shift, candidates=valid)
+                             tb, ta.astype(np.int64), shift, candidates=valid,
+                             at_least=None if need is None else np.where(need, p.min_iou, 0.0))
         sim = A.similarity(p, iou, dists, dist / np.maximum(psize, 1.0)[None, :])
         valid &= sim > p.threshold
-        if p.min_iou > 0:
-            need = np.ones(m, dtype=bool) if p.min_iou_max_gap <= 0 else gap <= p.min_iou_max_gap
-            valid &= (iou >= p.min_iou) | ~need[None, :] | close
+        if need is not None:
+            valid &= (iou >= p.min_iou) | ~need
         return A.solve(sim, valid, p.emb_cost_limit if dists is not None else p.cost_limit)
 
     @staticmethod
