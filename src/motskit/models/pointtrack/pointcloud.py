@@ -307,7 +307,7 @@ def build_point_clouds(
         prio = torch.where(classes[pj] == own[pk], 3, 0)
     best = torch.zeros((k, cfg.n_env), dtype=torch.uint8, device=dev)  # (K, n_env) best priority
     if len(pk):
-        hit = src.lookup(pj, epix[pk])
+        hit = src.lookup(pj, epix.index_select(0, pk))
         best.scatter_reduce_(0, pk[:, None].expand_as(hit), hit * prio.to(torch.uint8)[:, None], "amax")
     table = torch.tensor([CATEGORY_CODES[c] for c in (LABEL_BACKGROUND, LABEL_IGNORE, LABEL_OTHER_CLASS,
                                                       LABEL_SAME_CLASS)], dtype=torch.float32, device=dev)
