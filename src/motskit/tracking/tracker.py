@@ -172,7 +172,8 @@ class Tracker:
         if len(prev) < min_tracks:
             return None
         was = np.array([tracks[b].centre for _, b in prev], dtype=np.float64)
-        m = np.median(det_centres[[a for a, _ in prev]] - was, axis=0)
+        d = np.sort(det_centres[[a for a, _ in prev]] - was, axis=0)  # median per axis (np.median
+        m = (d[(len(d) - 1) // 2] + d[len(d) // 2]) / 2  # gives the same, 7x slower at this size)
         return (float(m[0]), float(m[1]))
 
     def _associate(self, t, p, tracks, di, sel, crops, boxes, areas, centres, emb):
