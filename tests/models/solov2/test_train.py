@@ -84,3 +84,57 @@ def test_max_minutes_stops_after_the_step_and_saves(toy_kitti, tmp_path):
     res = train(tiny_cfg(max_minutes=0.0, cpu_bf16=True), root, tmp_path / "t", progress=False)
     assert res["iterations"] == 1 and res["epochs"] == 1
     assert load_segmenter(res["checkpoint"]).config.backbone == "resnet18"
+
+
+def test_cosine_schedule_by_iterations_and_by_progress():
+    import math
+    cfg = TrainSegConfig(lr_schedule="cosine", min_lr_ratio=0.1, warmup_iters=4, warmup_ratio=0.5,
+                         epochs=2, max_iters=None)
+    # 2 epochs x 50 iterations = 100 planned; factor = 0.1 + 0.9 * (1 + cos(pi * it / 100)) / 2
+    assert lr_factor(0, 50, cfg) == pytest.approx(0.5)                 # warmup start x cosine(0) = 1
+    assert lr_factor(2, 50, cfg) == pytest.approx(0.75 * (0.1 + 0.45 * (1 + math.cos(math.pi * 0.02))))
+    assert lr_factor(50, 50, cfg) == pytest.approx(0.55)               # half way: 0.1 + 0.9 / 2
+    assert lr_factor(100, 50, cfg) == pytest.approx(0.1)
+    assert lr_factor(500, 50, cfg) == pytest.approx(0.1)               # clipped after the end
+    cfg_it = TrainSegConfig(lr_schedule="cosine", warmup_iters=0, epochs=10, max_iters=20)
+    assert lr_factor(10, 50, cfg_it) == pytest.approx(0.5)             # max_iters caps the plan
+    # an explicit progress (the wall-clock fraction) overrides the iteration count
+    assert lr_factor(10, 50, cfg_it, progress=0.25) == pytest.approx((1 + math.cos(math.pi / 4)) / 2)
+
+
+def test_bad_schedule_options_are_refused(toy_kitti, tmp_path):
+    root = toy_kitti(seqs={"0000": 2}, splits={"train": ["0000"]})
+    with pytest.raises(ValueError, match="optimizer must be"):
+        train(tiny_cfg(optimizer="adam"), root, tmp_path / "a", progress=False)
+    with pytest.raises(ValueError, match="needs max_minutes"):
+        train(tiny_cfg(lr_schedule="cosine", schedule_clock="time"), root, tmp_path / "b", progress=False)
+
+
+def test_adamw_time_cosine_trains_and_lr_follows_the_clock(toy_kitti, tmp_path):
+    torch.set_num_threads(1)
+    root = toy_kitti(seqs={"0000": 4}, splits={"train": ["0000"]})
+    cfg = tiny_cfg(optimizer="adamw", lr=0.002, weight_decay=0.05, lr_schedule="cosine",
+                   schedule_clock="time", max_minutes=60.0, warmup_iters=0)
+    res = train(cfg, root, tmp_path / "t", progress=False)
+    assert res["iterations"] == 4
+    st = torch.load(tmp_path / "t" / "checkpoint_last.pt", weights_only=False)
+    assert st["optimizer"]["param_groups"][0]["weight_decay"] == 0.05 and "exp_avg" in next(iter(st["optimizer"]["state"].values()))
+    # a few seconds of a 60-minute budget: the lr is still within 0.1% of its peak, not decayed per iteration
+    rows = list(csv.DictReader(open(tmp_path / "t" / "metrics.csv")))
+    assert 0.999 * 0.002 < float(rows[-1]["lr"]) <= 0.002
+    assert 0 < st["elapsed"] < 600
+
+
+@pytest.mark.parametrize("name", ["train_seg_synth.yaml", "train_seg_kins.yaml"])
+def test_committed_recipes_load_and_pass_the_schedule_checks(name):
+    from pathlib import Path
+
+    from motskit.config import load
+    from motskit.models.solov2.train import check_schedule, model_config
+
+    path = Path(__file__).resolve().parents[3] / "configs" / name
+    cfg = load(TrainSegConfig, str(path))
+    check_schedule(cfg)
+    assert model_config(cfg).num_classes == 2
+    if name == "train_seg_synth.yaml":  # the bundled recipe: AdamW, cosine over a wall-clock budget under 30 min
+        assert cfg.optimizer == "adamw" and cfg.schedule_clock == "time" and cfg.max_minutes <= 30

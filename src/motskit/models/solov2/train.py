@@ -1,7 +1,8 @@
 """SOLOv2 training loop (`motskit train seg`).
 
-SGD (momentum 0.9, weight decay 1e-4), linear warmup then step decay (x gamma at each
-epoch in lr_steps), gradient clipping (max-norm 35), AMP (float16 + grad scaling) on CUDA
+SGD (momentum 0.9, weight decay 1e-4) or AdamW, linear warmup then step decay (x gamma at
+each epoch in lr_steps) or cosine decay over the run (counted in iterations, or in wall-clock
+time against max_minutes for a fixed CPU budget), gradient clipping (max-norm 35), AMP (float16 + grad scaling) on CUDA
 only (optionally bfloat16 autocast on the CPU), a checkpoint every
 epoch with everything needed to resume (model, optimizer, scheduler, scaler, epoch, RNG
 states), an inference checkpoint (model + config + class list + version), a CSV metrics
@@ -59,8 +60,13 @@ class TrainSegConfig:
     epochs: int = 12
     batch_size: int = 2                  # per process
     lr: float = 0.00125                  # 0.01 x 2 / 16 (spec COCO recipe, linear scaling)
+    optimizer: str = "sgd"               # 'sgd' (momentum) or 'adamw' (betas below)
     momentum: float = 0.9
+    betas: tuple[float, float] = (0.9, 0.999)
     weight_decay: float = 1e-4
+    lr_schedule: str = "step"            # 'step' (lr_steps, lr_gamma) or 'cosine' (to lr * min_lr_ratio)
+    schedule_clock: str = "iters"        # cosine progress: 'iters' (of epochs / max_iters) or 'time' (of max_minutes)
+    min_lr_ratio: float = 0.0
     warmup_iters: int = 500
     warmup_ratio: float = 0.01
     lr_steps: tuple[int, ...] = (8, 11)  # epochs after which lr *= lr_gamma
@@ -81,10 +87,35 @@ def model_config(cfg: TrainSegConfig) -> SOLOv2Config:
     return from_dict(SOLOv2Config, base, "model")
 
 
-def lr_factor(it: int, iters_per_epoch: int, cfg: TrainSegConfig) -> float:
+def check_schedule(cfg: TrainSegConfig) -> None:
+    if cfg.optimizer not in ("sgd", "adamw"):
+        raise ValueError(f"optimizer must be 'sgd' or 'adamw', got {cfg.optimizer!r}")
+    if cfg.lr_schedule not in ("step", "cosine"):
+        raise ValueError(f"lr_schedule must be 'step' or 'cosine', got {cfg.lr_schedule!r}")
+    if cfg.schedule_clock not in ("iters", "time"):
+        raise ValueError(f"schedule_clock must be 'iters' or 'time', got {cfg.schedule_clock!r}")
+    if cfg.lr_schedule == "cosine" and cfg.schedule_clock == "time" and not cfg.max_minutes:
+        raise ValueError("schedule_clock 'time' needs max_minutes (the budget the cosine runs over)")
+
+
+def total_iters(iters_per_epoch: int, cfg: TrainSegConfig) -> int:
+    """Iterations the run is planned for: epochs x iters_per_epoch, capped by max_iters."""
+    n = cfg.epochs * iters_per_epoch
+    return max(1, min(n, cfg.max_iters) if cfg.max_iters is not None else n)
+
+
+def lr_factor(it: int, iters_per_epoch: int, cfg: TrainSegConfig, progress: float | None = None) -> float:
     """Multiplier of cfg.lr at iteration `it` (0-based): linear warmup from warmup_ratio,
-    times lr_gamma for every step epoch already passed."""
-    f = cfg.lr_gamma ** sum(it >= s * iters_per_epoch for s in cfg.lr_steps)
+    times (step) lr_gamma for every step epoch already passed, or (cosine)
+    min_lr_ratio + (1 - min_lr_ratio) * (1 + cos(pi * progress)) / 2. progress in [0, 1] is
+    the fraction of the run done; None = it / total_iters."""
+    if cfg.lr_schedule == "cosine":
+        if progress is None:
+            progress = it / total_iters(iters_per_epoch, cfg)
+        p = min(max(float(progress), 0.0), 1.0)
+        f = cfg.min_lr_ratio + (1 - cfg.min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * p))
+    else:
+        f = cfg.lr_gamma ** sum(it >= s * iters_per_epoch for s in cfg.lr_steps)
     if it < cfg.warmup_iters:
         f *= cfg.warmup_ratio + (1 - cfg.warmup_ratio) * it / cfg.warmup_iters
     return f
@@ -193,10 +224,16 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
     iters_per_epoch = (len(dataset) // world) // cfg.batch_size if world > 1 else len(dataset) // cfg.batch_size
     iters_per_epoch = max(1, iters_per_epoch)
 
+    check_schedule(cfg)
     model = SOLOv2(mcfg).to(device)
     params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda it: lr_factor(it, iters_per_epoch, cfg))
+    if cfg.optimizer == "adamw":
+        opt = torch.optim.AdamW(params, lr=cfg.lr, betas=tuple(cfg.betas), weight_decay=cfg.weight_decay)
+    else:
+        opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+    clock = {"progress": None, "elapsed": 0.0}  # time-clocked cosine: fraction of max_minutes used
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda it: lr_factor(it, iters_per_epoch, cfg, clock["progress"]))
     use_amp = bool(cfg.amp and device.type == "cuda")
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
     criterion = SOLOv2Loss(cfg.loss)
@@ -217,6 +254,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
         sched.load_state_dict(st["scheduler"])
         scaler.load_state_dict(st["scaler"])
         start_epoch, it = st["epoch"], st["iteration"]
+        clock["elapsed"] = float(st.get("elapsed", 0.0))
         _set_rng_state(st["rng"][rank] if rank < len(st["rng"]) else st["rng"][0])
     ddp_model = torch.nn.parallel.DistributedDataParallel(
         model, device_ids=[device.index] if device.type == "cuda" else None) if world > 1 else model
@@ -233,6 +271,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
             csv.writer(f).writerow(fields)
 
     t0 = time.time()
+    t_sched = t0 - clock["elapsed"]  # the time-clocked schedule goes on with the time already used
     last: dict = {}
     stop = False
     done = start_epoch
@@ -270,6 +309,11 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
                 torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
             scaler.step(opt)
             scaler.update()
+            if cfg.lr_schedule == "cosine" and cfg.schedule_clock == "time":
+                prog = torch.tensor((time.time() - t_sched) / (60 * cfg.max_minutes))
+                if world > 1:  # every rank uses the same lr
+                    dist.all_reduce(prog, op=dist.ReduceOp.MAX)
+                clock["progress"] = float(prog)
             sched.step()
             it += 1
             for k in ("loss", "loss_cate", "loss_mask"):
@@ -300,6 +344,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
             _atomic_save({"model": model.state_dict(), "optimizer": opt.state_dict(),
                           "scheduler": sched.state_dict(), "scaler": scaler.state_dict(),
                           "epoch": epoch + 1, "iteration": it, "train_config": to_dict(cfg),
+                          "elapsed": time.time() - t_sched,
                           "rng": _gather_rng(world), "motskit_version": motskit.__version__}, state_path)
             _atomic_save(inference_checkpoint(model, mcfg), out / "model_final.pt")
         elif world > 1:
@@ -337,5 +382,5 @@ def _log(path, fields, epoch, it, opt, acc, t0, rank, bar) -> dict:
     return row
 
 
-__all__ = ["TrainSegConfig", "train", "model_config", "lr_factor", "normalise", "inference_checkpoint",
+__all__ = ["TrainSegConfig", "train", "model_config", "lr_factor", "total_iters", "check_schedule", "normalise", "inference_checkpoint",
            "build_dataset", "dataclasses"]
