@@ -9,7 +9,39 @@
 # Evaluate on the held-out sequences:
 #   motskit eval-seg --weights src/motskit/weights/solov2_tiny_synth.pt --data synth960 --split val
 #
-# RESULT: (filled in after the final run)
+# Result of the committed checkpoint (measured 2026-12-12, this recipe as written, 2-core CPU
+# otherwise idle, load ~2.4 = this run's 2 threads + loader): 4245 iterations (7 epochs) in
+# 1741 s of training, 1748 s = 29.1 min wall clock for the whole command; final loss 0.815
+# (focal 0.142, dice 0.225). `motskit eval-seg --split val` (180 frames, 2005 GT masks):
+#   AP50 0.408 (car 0.566, pedestrian 0.251), AP 0.186, AP75 0.166 -- short of the 0.7 target.
+# Other held-out sets (same checkpoint; old = the previous SGD checkpoint, 4860 iterations):
+#   synth960 val                            new AP50 0.408  old 0.389  (AP75 0.166 vs 0.027;
+#                                           pedestrian AP50 new 0.251, old 0.340)
+#   seed-1 set, all 8 sequences (240 fr.)   new AP50 0.440  old 0.374
+#     motskit synth --out synth960_seed1 --sequences 8 --frames 30 --size 960x288 --seed 1
+#     motskit eval-seg --weights ... --data synth960_seed1 --split all
+#   synth640 val (the old recipe's data)    new AP50 0.456  old 0.329
+#
+# Short diagnostics (6 min each unless noted, 1 torch thread + loader, machine shared with
+# two other jobs, load 2-6; AP50 on every 3rd frame of the val split named):
+#   SGD 0.01, cosine, w16, synth640 data        700 it (6.4 min)  0.121 (synth640 val)
+#   AdamW 1e-3, cosine, w16, synth640 data      700 it (8.2 min)  0.167 (synth640 val)
+#   on synth960 data / val from here:
+#   AdamW 1e-3, net 640x192, w16                572 it            0.139
+#   AdamW 1e-3, net 960x288, w16                340 it            0.095  (fewer steps lose)
+#   AdamW 3e-3, w16                             637 it            0.180
+#   AdamW 6e-3, w16                             543 it            0.135
+#   AdamW 3e-3, w32                             670 it            0.201
+#   AdamW 3e-3, w32, sigma 0.3                  705 it            0.252  <- this recipe
+#   AdamW 3e-3, w32, sigma 0.5                  615 it            0.194
+#   AdamW 2e-3, w32, sigma 0.3                  611 it            0.216
+# Ceilings at the network input (synth640 val, 60 frames): 0.90 of GT objects own a positive
+# cell and 0.84 survive the stride-4 mask features at IoU 0.5 (0.80 both); a 960x288 network
+# on synth960 val would have 0.997 and 0.955 (not measured for this 640x192 one). The model is far below either: it is under-trained, and the
+# short runs above favour more steps over resolution or width.
+#
+# History: the previous checkpoint (SGD lr 0.01, w16, sigma 0.2, 640x192 data of the
+# generator's first version, 4860 iterations in 27.4 min) gave AP50 0.365 on its own val set.
 #
 # Model: the `tiny` preset (R18, 64-channel FPN/heads) with a 32-channel first ResNet stage
 # instead of 16, random init (no ImageNet weights offline). Scale ranges halved because the

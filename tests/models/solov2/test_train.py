@@ -138,3 +138,18 @@ def test_committed_recipes_load_and_pass_the_schedule_checks(name):
     assert model_config(cfg).num_classes == 2
     if name == "train_seg_synth.yaml":  # the bundled recipe: AdamW, cosine over a wall-clock budget under 30 min
         assert cfg.optimizer == "adamw" and cfg.schedule_clock == "time" and cfg.max_minutes <= 30
+
+
+def test_resume_accepts_a_state_written_before_the_optimiser_options(toy_kitti, tmp_path):
+    torch.set_num_threads(1)
+    root = toy_kitti(seqs={"0000": 4}, splits={"train": ["0000"]})
+    train(tiny_cfg(epochs=1), root, tmp_path / "r", progress=False)
+    path = tmp_path / "r" / "checkpoint_last.pt"
+    st = torch.load(path, weights_only=False)
+    for k in ("optimizer", "betas", "lr_schedule", "schedule_clock", "min_lr_ratio"):
+        del st["train_config"][k]   # an older state: these keys did not exist, i.e. their defaults
+    del st["elapsed"]
+    torch.save(st, path)
+    assert train(tiny_cfg(), root, tmp_path / "r", resume=True, progress=False)["iterations"] == 4
+    with pytest.raises(ValueError, match="another training config"):  # a non-default value is still a change
+        train(tiny_cfg(optimizer="adamw"), root, tmp_path / "r", resume=True, progress=False)

@@ -244,8 +244,10 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
         if not state_path.exists():
             raise FileNotFoundError(f"{state_path}: nothing to resume from")
         st = torch.load(state_path, map_location="cpu", weights_only=False)
+        defaults = to_dict(TrainSegConfig())  # keys added since the state was written: their defaults
+
         def same(d):  # the length of the run may change on resume, nothing else
-            return {k: v for k, v in d.items() if k not in ("epochs", "max_iters", "max_minutes")}
+            return {k: v for k, v in {**defaults, **d}.items() if k not in ("epochs", "max_iters", "max_minutes")}
         if same(st["train_config"]) != same(to_dict(cfg)):
             raise ValueError(f"{state_path}: was written with another training config; "
                              "resume with the same --config (only epochs may differ)")
