@@ -21,6 +21,9 @@
 #     motskit synth --out synth960_seed1 --sequences 8 --frames 30 --size 960x288 --seed 1
 #     motskit eval-seg --weights ... --data synth960_seed1 --split all
 #   synth640 val (the old recipe's data)    new AP50 0.456  old 0.329
+# Recall at IoU 0.5 on every 3rd synth960 val frame (667 GT; size = sqrt(box area) in the
+# 960x288 frame, the network sees 2/3 of it): all 0.549 (car 0.618, pedestrian 0.304);
+# <12 px 0.00, 12-20 0.09, 20-32 0.40, 32-64 0.76, >64 0.81.
 #
 # Short diagnostics (6 min each unless noted, 1 torch thread + loader, machine shared with
 # two other jobs, load 2-6; AP50 on every 3rd frame of the val split named):
