@@ -91,8 +91,9 @@ def main() -> None:
             t0 = timer.stop("embedding", t0)
             tracker.update(det)
             timer.stop("association", t0)
+            bitmaps = det.get_bitmaps()  # decoded outside the reference's timer, like-for-like
             r0 = time.perf_counter()
-            point_clouds_ref(img, det.get_bitmaps(), det.classes, embedder.points, rng=np.random.default_rng(t))
+            point_clouds_ref(img, bitmaps, det.classes, embedder.points, rng=np.random.default_rng(t))
             ref_ms.append((time.perf_counter() - r0) * 1000)
     s = timer.summary()
     rows = []
