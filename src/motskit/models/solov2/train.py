@@ -322,8 +322,8 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
                 acc[k] += float(losses[k].detach())
             acc["num_pos"] += int(losses["num_pos"])
             acc["n"] += 1
-            if not math.isfinite(float(losses["loss"])):
-                raise FloatingPointError(f"loss is {float(losses['loss'])} at iteration {it} (epoch {epoch + 1})")
+            if not math.isfinite(float(losses["loss"].detach())):
+                raise FloatingPointError(f"loss is {float(losses['loss'].detach())} at iteration {it} (epoch {epoch + 1})")
             if acc["n"] == cfg.log_every or it == cfg.max_iters:
                 last = _log(metrics_path, fields, epoch, it, opt, acc, t0, rank, bar)
                 acc = {k: 0 for k in acc}
