@@ -245,21 +245,26 @@ def build_point_clouds(
     # tight boxes of all M masks: given (e.g. from the RLEs), or from one pass over the masks
     boxes = src.boxes() if boxes is None else torch.as_tensor(boxes, device=dev).to(torch.int64).reshape(m_all, 4)
     mb = boxes
-    tb = boxes[sel]
-    nonempty = (tb[:, 2] > tb[:, 0]) & (tb[:, 3] > tb[:, 1])
-    x0 = torch.where(nonempty, tb[:, 0], 0); y0 = torch.where(nonempty, tb[:, 1], 0)
-    x1 = torch.where(nonempty, tb[:, 2] - 1, 0); y1 = torch.where(nonempty, tb[:, 3] - 1, 0)  # inclusive
-    bh = (y1 - y0 + 1) * nonempty
+    # box geometry of the K objects on the host (a few dozen numbers: numpy's per-op cost
+    # is a fraction of torch's), moved to the device in one piece
+    tb = boxes[sel].cpu().numpy()
+    ne = (tb[:, 2] > tb[:, 0]) & (tb[:, 3] > tb[:, 1])
+    x0 = np.where(ne, tb[:, 0], 0); y0 = np.where(ne, tb[:, 1], 0)
+    x1 = np.where(ne, tb[:, 2] - 1, 0); y1 = np.where(ne, tb[:, 3] - 1, 0)  # inclusive
+    bh = (y1 - y0 + 1) * ne
     bw = x1 - x0 + 1
-    gy = (cfg.grow * bh.to(torch.float64)).floor().to(torch.int64)
-    gx = (cfg.grow * bw.to(torch.float64)).floor().to(torch.int64)
-    cy0 = (y0 - gy).clamp(min=0); cy1 = (y1 + gy).clamp(max=H - 1)
-    cx0 = (x0 - gx).clamp(min=0); cx1 = (x1 + gx).clamp(max=W - 1)
-    ch = (cy1 - cy0 + 1) * nonempty
+    gy = np.floor(cfg.grow * bh.astype(np.float64)).astype(np.int64)
+    gx = np.floor(cfg.grow * bw.astype(np.float64)).astype(np.int64)
+    cy0 = np.maximum(y0 - gy, 0); cy1 = np.minimum(y1 + gy, H - 1)
+    cx0 = np.maximum(x0 - gx, 0); cx1 = np.minimum(x1 + gx, W - 1)
+    ch = (cy1 - cy0 + 1) * ne
     cw = cx1 - cx0 + 1
-
     # mask pixels and centre of mass from row / column sums over the tight boxes only
-    geo = torch.stack([sel, y0, y0 + bh, x0, x1 + 1], 1).tolist()
+    geo = np.stack([sel.cpu().numpy(), y0, y0 + bh, x0, x1 + 1], 1).tolist()
+    gt = torch.from_numpy(np.stack([x0, y0, x1, y1, bh, bw, cy0, cy1, cx0, cx1, ch, cw, ne]).astype(np.int64)).to(dev)
+    x0, y0, x1, y1, bh, bw, cy0, cy1, cx0, cx1, ch, cw, nonempty = gt.unbind(0)
+    nonempty = nonempty.bool()
+
     fg_count, cy, cx = src.box_stats(geo)
     env_count = ch * cw - fg_count
     injected_ranks = fg_idx is not None or env_idx is not None
@@ -340,10 +345,12 @@ def _box_stats(u8, geo, dev):
         z = torch.zeros(0, dtype=torch.int64, device=dev)
         return z, z.to(torch.float64), z.to(torch.float64)
     rows, cols = [], []
+    # row / column sums are at most W / H: int16 is exact (and about twice as fast) below 2^15
+    acc = torch.int16 if max(u8.shape[1], u8.shape[2]) < 2 ** 15 else torch.int32
     for j, a, b, c, d in geo:
         v = u8[j, a:b, c:d]
-        rows.append(v.sum(1, dtype=torch.int32))
-        cols.append(v.sum(0, dtype=torch.int32))
+        rows.append(v.sum(1, dtype=acc))
+        cols.append(v.sum(0, dtype=acc))
     g = np.asarray(geo, dtype=np.int64).reshape(k, 5)
     # segment ids and absolute row / column of every row / column sum, built on the host
     nr, nc = g[:, 2] - g[:, 1], g[:, 4] - g[:, 3]
@@ -410,8 +417,8 @@ def _accept_block(src, sel, regions, good, n, want, generator):
         pos = torch.cumsum(val ^ flip if flip else val, 1, dtype=torch.int64)  # accepted so far
         done = (pos[:, -1] + filled[ix]).clamp(max=n)
         # slot of each candidate: its accepted rank, or column n (rejected, or beyond n)
-        rej = (val ^ want if want else val).to(torch.int64)
-        slot = pos.add_(filled[ix, None] - 1).add_(rej.mul_(2 * n + 2)).clamp_(max=n)
+        rej = val ^ want if want else val  # uint8 0/1
+        slot = pos.add_(filled[ix, None] - 1).add_(rej, alpha=2 * n + 2).clamp_(max=n)
         if every:
             out.scatter_(1, slot, cand)
         else:
