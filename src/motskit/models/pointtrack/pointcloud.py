@@ -391,43 +391,48 @@ def _accept_block(src, sel, regions, good, n, want, generator):
     dev = src.device
     k = len(sel)
     W = src.shape[2]
-    r0, c0, h, w = regions.unbind(1)
-    base = r0 * W + c0
-    hf, wf, basef = h.to(torch.float64), w.to(torch.float64), base.to(torch.float64)
-    p = good.to(torch.float64) / (h * w).clamp(min=1).to(torch.float64)
+    # per-object bookkeeping (K numbers) on the host; the candidates on the device
+    rg, gd = regions.cpu().numpy(), good.cpu().numpy()
+    r0, c0, h, w = rg.T
+    base_np = r0 * W + c0
+    p = gd.astype(np.float64) / np.maximum(h * w, 1).astype(np.float64)
+    exact = (gd > 0) & (p < _EXACT_BELOW)
+    filled = ((gd == 0) * n + exact * n).astype(np.int64)  # done from the start: empty or exact
+    base = torch.from_numpy(base_np.astype(np.int64)).to(dev)
+    hf, wf, basef = torch.from_numpy(np.stack([h, w, base_np]).astype(np.float64)).to(dev).unbind(0)
     out = base[:, None].repeat(1, n + 1)  # column n: where rejected candidates go
-    exact = (good > 0) & (p < _EXACT_BELOW)
-    filled = (good == 0).to(torch.int64) * n + exact * n  # done from the start: empty or exact
     flip = 1 - want  # accepted = mask value XOR flip
     while True:
-        todo = (filled < n).nonzero().reshape(-1)
-        if len(todo) == 0:
+        todo_np = np.flatnonzero(filled < n)
+        if len(todo_np) == 0:
             break
-        every = len(todo) == k
+        every = len(todo_np) == k
+        todo = torch.from_numpy(todo_np.astype(np.int64)).to(dev)
         ix = slice(None) if every else todo
         # candidates: the neediest object's expectation plus ~4 sigma of its accepted
         # count (a second round is rare), capped at 2.5 n
-        rem, pt = (n - filled[ix]).to(torch.float64), p[ix]
-        m = int(min(float(((rem + 4 * (rem * (1 - pt)).sqrt() + 4) / pt).max()), 2.5 * n + 64))
-        q = torch.rand((len(todo), m), generator=generator, dtype=torch.float64, device=dev).mul_(hf[ix, None])
+        rem, pt = (n - filled[todo_np]).astype(np.float64), p[todo_np]
+        m = int(min(float(((rem + 4 * np.sqrt(rem * (1 - pt)) + 4) / pt).max()), 2.5 * n + 64))
+        q = torch.rand((len(todo_np), m), generator=generator, dtype=torch.float64, device=dev).mul_(hf[ix, None])
         row = q.floor()
         col = q.sub_(row).mul_(wf[ix, None]).floor_()  # the fraction is uniform too: the column
         cand = col.add_(row, alpha=W).add_(basef[ix, None]).to(torch.int64)  # exact below 2^53
         val = src.lookup(sel[ix], cand)
         pos = torch.cumsum(val ^ flip if flip else val, 1, dtype=torch.int64)  # accepted so far
-        done = (pos[:, -1] + filled[ix]).clamp(max=n)
+        ft = torch.from_numpy(filled[todo_np]).to(dev)
+        done = (pos[:, -1] + ft).clamp(max=n)
         # slot of each candidate: its accepted rank, or column n (rejected, or beyond n)
         rej = val ^ want if want else val  # uint8 0/1
-        slot = pos.add_(filled[ix, None] - 1).add_(rej, alpha=2 * n + 2).clamp_(max=n)
+        slot = pos.add_(ft[:, None] - 1).add_(rej, alpha=2 * n + 2).clamp_(max=n)
         if every:
             out.scatter_(1, slot, cand)
         else:
             sub = out[todo]
             sub.scatter_(1, slot, cand)
             out[todo] = sub
-        filled[ix] = done
-    for s in exact.nonzero().reshape(-1).tolist():  # rare: thin masks in big boxes, exact lists
-        a, b, hh, ww = (int(v) for v in regions[s])
+        filled[todo_np] = done.cpu().numpy()
+    for s in np.flatnonzero(exact).tolist():  # rare: thin masks in big boxes, exact lists
+        a, b, hh, ww = (int(v) for v in rg[s])
         pl = (src.region(int(sel[s]), a, a + hh, b, b + ww).reshape(-1) == want).nonzero().reshape(-1)
         r = sample_ranks(torch.tensor([len(pl)], device=dev), n, generator)[0]
         loc = pl[r]
