@@ -261,8 +261,16 @@ def build_point_clouds(
     cw = cx1 - cx0 + 1
     # mask pixels and centre of mass from row / column sums over the tight boxes only
     geo = np.stack([sel.cpu().numpy(), y0, y0 + bh, x0, x1 + 1], 1).tolist()
-    gt = torch.from_numpy(np.stack([x0, y0, x1, y1, bh, bw, cy0, cy1, cx0, cx1, ch, cw, ne]).astype(np.int64)).to(dev)
-    x0, y0, x1, y1, bh, bw, cy0, cy1, cx0, cx1, ch, cw, nonempty = gt.unbind(0)
+    # environment categories: the other masks whose boxes meet the object's crop
+    mbn = mb.cpu().numpy()
+    meet = ((mbn[None, :, 0] <= cx1[:, None]) & (mbn[None, :, 2] > cx0[:, None])
+            & (mbn[None, :, 1] <= cy1[:, None]) & (mbn[None, :, 3] > cy0[:, None]) & ne[:, None])  # (K, M)
+    meet[np.arange(k), sel.cpu().numpy()] = False
+    pk_np, pj_np = np.nonzero(meet)
+    gt = torch.from_numpy(np.stack([x0, y0, x1, y1, bh, bw, cy0, cy1, cx0, cx1, ch, cw, ne,
+                                    x0 * ne, y0 * ne, (x1 + 1) * ne, (y1 + 1) * ne]).astype(np.int64)).to(dev)
+    x0, y0, x1, y1, bh, bw, cy0, cy1, cx0, cx1, ch, cw, nonempty = gt[:13].unbind(0)
+    tight = gt[13:].t().contiguous()  # (K, 4) tight boxes, zeros for empty masks
     nonempty = nonempty.bool()
 
     fg_count, cy, cx = src.box_stats(geo)
@@ -301,10 +309,7 @@ def build_point_clouds(
 
     # environment category codes: look the sampled pixels up in the other masks whose
     # boxes meet the object's crop; priority same class > other class > ignore > background
-    meet = ((mb[None, :, 0] <= cx1[:, None]) & (mb[None, :, 2] > cx0[:, None])
-            & (mb[None, :, 1] <= cy1[:, None]) & (mb[None, :, 3] > cy0[:, None]) & nonempty[:, None])  # (K, M)
-    meet[torch.arange(k, device=dev), sel] = False
-    pk, pj = meet.nonzero(as_tuple=True)
+    pk, pj = (torch.from_numpy(a.astype(np.int64)).to(dev) for a in (pk_np, pj_np))
     own = classes[sel]
     if cfg.class_aware:
         prio = torch.where(classes[pj] == own[pk], 3, torch.where(classes[pj] == IGNORE, 1, 2))
@@ -330,7 +335,6 @@ def build_point_clouds(
         fg_feat[..., 3:5] += torch.randn(fg_feat[..., 3:5].shape, generator=generator, device=dev) * cfg.shift_sigma
         env_feat[..., 3:5] += torch.randn(env_feat[..., 3:5].shape, generator=generator, device=dev) * cfg.shift_sigma
 
-    tight = torch.stack([x0, y0, x1 + 1, y1 + 1], dim=1) * nonempty[:, None]
     bcode = box_code(tight, (H, W), cfg) * nonempty[:, None]
     return PointClouds(fg_feat, env_feat, bcode, fg_idx, env_idx, fg_count, env_count, tight,
                        torch.stack([cy, cx], dim=1), fpix, epix)
