@@ -55,6 +55,12 @@ def boxes_of(det) -> np.ndarray:
     return det._cache["boxes"]
 
 
+def _windows(lo: np.ndarray, hi: np.ndarray, box: np.ndarray) -> list:
+    """Box overlaps [lo, hi) ((P, 2) x, y) in the coordinates of crops with boxes box (P, 4)
+    -> P [y0, y1, x0, x1] lists of plain ints (slicing with them is cheaper than with numpy ints)."""
+    return np.stack([lo[:, 1] - box[:, 1], hi[:, 1] - box[:, 1], lo[:, 0] - box[:, 0], hi[:, 0] - box[:, 0]], 1).tolist()
+
+
 def pairwise_iou(
     crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=None, candidates=None, at_least=None
 ) -> np.ndarray:
@@ -89,9 +95,7 @@ def pairwise_iou(
     if not hit.any():
         return out
     ii, jj, ba, bb, lo, hi, aa, ab = (x[hit] for x in (ii, jj, ba, bb, lo, hi, aa, ab))
-    # windows of the box overlaps in each crop's coordinates (y0, y1, x0, x1), as plain ints
-    wa = np.stack([lo[:, 1] - ba[:, 1], hi[:, 1] - ba[:, 1], lo[:, 0] - ba[:, 0], hi[:, 0] - ba[:, 0]], 1).tolist()
-    wb = np.stack([lo[:, 1] - bb[:, 1], hi[:, 1] - bb[:, 1], lo[:, 0] - bb[:, 0], hi[:, 0] - bb[:, 0]], 1).tolist()
+    wa, wb = _windows(lo, hi, ba), _windows(lo, hi, bb)
     inter = np.fromiter((np.count_nonzero(crops_a[i][a0:a1, b0:b1] & crops_b[j][c0:c1, d0:d1])
                          for i, j, (a0, a1, b0, b1), (c0, c1, d0, d1) in zip(ii.tolist(), jj.tolist(), wa, wb)),
                         dtype=np.float64, count=len(ii))
@@ -121,11 +125,9 @@ def resolve_overlaps(crops, boxes, scores) -> dict[int, np.ndarray]:
     ii, jj = np.nonzero(hit)
     if not len(ii):
         return out
-    # windows of the box overlaps in each crop's coordinates, as plain ints
-    wi = np.stack([iy0[ii, jj] - boxes[ii, 1], iy1[ii, jj] - boxes[ii, 1],
-                   ix0[ii, jj] - boxes[ii, 0], ix1[ii, jj] - boxes[ii, 0]], 1).tolist()
-    wj = np.stack([iy0[ii, jj] - boxes[jj, 1], iy1[ii, jj] - boxes[jj, 1],
-                   ix0[ii, jj] - boxes[jj, 0], ix1[ii, jj] - boxes[jj, 0]], 1).tolist()
+    lo = np.stack([ix0[ii, jj], iy0[ii, jj]], 1)
+    hi = np.stack([ix1[ii, jj], iy1[ii, jj]], 1)
+    wi, wj = _windows(lo, hi, boxes[ii]), _windows(lo, hi, boxes[jj])
     for i, j, (a0, a1, b0, b1), (c0, c1, d0, d1) in zip(ii.tolist(), jj.tolist(), wi, wj):
         ci = out.get(i, crops[i])
         both = ci[a0:a1, b0:b1] & crops[j][c0:c1, d0:d1]

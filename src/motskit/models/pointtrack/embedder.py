@@ -71,8 +71,6 @@ class Embedder:
     def _frame(self, image_bgr, dets: Detections):
         """Image, masks (the bitmaps if the detections have them, else their RLEs read
         without decoding), classes and (from the RLEs) boxes, on the device."""
-        if image_bgr.shape[:2] != (dets.height, dets.width):
-            raise ValueError(f"image size {tuple(image_bgr.shape[:2])} != detections' {(dets.height, dets.width)}")
         img = image_bgr if isinstance(image_bgr, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(image_bgr))
         img = img.to(self.device)
         if dets.bitmaps is not None:

@@ -244,9 +244,9 @@ def build_point_clouds(
 
     # tight boxes of all M masks: given (e.g. from the RLEs), or from one pass over the masks
     boxes = src.boxes() if boxes is None else torch.as_tensor(boxes, device=dev).to(torch.int64).reshape(m_all, 4)
-    mb = boxes
     # box geometry of the K objects on the host (a few dozen numbers: numpy's per-op cost
     # is a fraction of torch's), moved to the device in one piece
+    sel_np = sel.cpu().numpy()
     tb = boxes[sel].cpu().numpy()
     ne = (tb[:, 2] > tb[:, 0]) & (tb[:, 3] > tb[:, 1])
     x0 = np.where(ne, tb[:, 0], 0); y0 = np.where(ne, tb[:, 1], 0)
@@ -260,12 +260,12 @@ def build_point_clouds(
     ch = (cy1 - cy0 + 1) * ne
     cw = cx1 - cx0 + 1
     # mask pixels and centre of mass from row / column sums over the tight boxes only
-    geo = np.stack([sel.cpu().numpy(), y0, y0 + bh, x0, x1 + 1], 1).tolist()
+    geo = np.stack([sel_np, y0, y0 + bh, x0, x1 + 1], 1).tolist()
     # environment categories: the other masks whose boxes meet the object's crop
-    mbn = mb.cpu().numpy()
+    mbn = boxes.cpu().numpy()
     meet = ((mbn[None, :, 0] <= cx1[:, None]) & (mbn[None, :, 2] > cx0[:, None])
             & (mbn[None, :, 1] <= cy1[:, None]) & (mbn[None, :, 3] > cy0[:, None]) & ne[:, None])  # (K, M)
-    meet[np.arange(k), sel.cpu().numpy()] = False
+    meet[np.arange(k), sel_np] = False
     pk_np, pj_np = np.nonzero(meet)
     gt = torch.from_numpy(np.stack([x0, y0, x1, y1, bh, bw, cy0, cy1, cx0, cx1, ch, cw, ne,
                                     x0 * ne, y0 * ne, (x1 + 1) * ne, (y1 + 1) * ne]).astype(np.int64)).to(dev)

@@ -318,12 +318,13 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
                 clock["progress"] = float(prog)
             sched.step()
             it += 1
-            for k in ("loss", "loss_cate", "loss_mask"):
-                acc[k] += float(losses[k].detach())
+            vals = {k: float(losses[k].detach()) for k in ("loss", "loss_cate", "loss_mask")}
+            if not math.isfinite(vals["loss"]):
+                raise FloatingPointError(f"loss is {vals['loss']} at iteration {it} (epoch {epoch + 1})")
+            for k, v in vals.items():
+                acc[k] += v
             acc["num_pos"] += int(losses["num_pos"])
             acc["n"] += 1
-            if not math.isfinite(float(losses["loss"].detach())):
-                raise FloatingPointError(f"loss is {float(losses['loss'].detach())} at iteration {it} (epoch {epoch + 1})")
             if acc["n"] == cfg.log_every or it == cfg.max_iters:
                 last = _log(metrics_path, fields, epoch, it, opt, acc, t0, rank, bar)
                 acc = {k: 0 for k in acc}
