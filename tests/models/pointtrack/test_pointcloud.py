@@ -297,3 +297,75 @@ def test_rle_masks_give_the_bitmaps_points():
             assert torch.equal(getattr(a, f), getattr(b, f)), f
     with pytest.raises(ValueError, match="cover"):
         RLEMasks(rles, (m.shape[1], m.shape[2] + 1))
+
+
+def test_lemire_cells_are_exactly_uniform():
+    """The sampler's candidate map (`_cells`) over every 31-bit draw: each (row, col) cell of
+    an h x w region gets exactly (2^16 div h) * (2^15 div w) accepted draws (checked part by
+    part: all 2^16 low parts for the rows, all 2^15 high parts for the columns)."""
+    from motskit.models.pointtrack.pointcloud import _cells, _int32_constants
+
+    c = _int32_constants(torch.device("cpu"))
+    for h, w in ((1, 1), (3, 7), (180, 432), (375, 1242), (2 ** 15, 2 ** 15), (1000, 5)):
+        hh, ww = torch.tensor([[h]], dtype=torch.int32), torch.tensor([[w]], dtype=torch.int32)
+        th, tw = torch.tensor([[2 ** 16 % h]], dtype=torch.int32), torch.tensor([[2 ** 15 % w]], dtype=torch.int32)
+        lo = torch.arange(2 ** 16, dtype=torch.int32)[None] | (5 << 16)  # every low part, a fixed high part
+        row, col, ok = _cells(lo.clone(), hh, ww, th, tw, c)
+        assert (col == (5 * w) >> 15).all() and row.min() >= 0 and row.max() < h
+        assert torch.equal(torch.bincount(row[ok == 1], minlength=h), torch.full((h,), 2 ** 16 // h))
+        hi = (torch.arange(2 ** 15, dtype=torch.int32)[None] << 16) | 7  # every high part, a fixed low part
+        row, col, ok = _cells(hi.clone(), hh, ww, th, tw, c)
+        assert (row == (7 * h) >> 16).all() and col.min() >= 0 and col.max() < w
+        assert torch.equal(torch.bincount(col[ok == 1], minlength=w), torch.full((w,), 2 ** 15 // w))
+        # rejected parts are exactly the 2^b mod h (w) lowest fractions
+        assert int((ok == 0).sum()) == 2 ** 15 % w
+
+
+def test_sampling_in_many_rounds_is_uniform_and_seeded():
+    """A thin mask (5% of its box) asks for several rounds of candidates (each capped at
+    2.5 n): still every pixel equally often; the same seed gives the same points, bitmaps or
+    RLEs, and another seed other points."""
+    from motskit.data import masks as mk
+    from motskit.models.pointtrack.pointcloud import RLEMasks
+
+    H, W = 50, 60
+    img = np.zeros((H, W, 3), np.uint8)
+    m = np.zeros((2, H, W), bool)
+    for i in range(40):  # 2-pixel-wide diagonal in a 40 x 40 box: 80 of 1600 pixels
+        m[0, 5 + i, 10 + i] = m[0, 5 + i, min(10 + i + 1, 49)] = True
+    m[1, 30:45, 0:20] = True
+    cfg = PointCloudConfig(n_fg=8000, n_env=8000)
+    args = (torch.from_numpy(img), torch.from_numpy(m), torch.tensor([1, 2]), cfg)
+    pc = build_point_clouds(*args, torch.Generator().manual_seed(11))
+    flat = np.arange(H * W).reshape(H, W)
+    _hist_test(pc.fg_pix[0].numpy(), flat[m[0]], cfg.n_fg)
+    ys, xs = np.nonzero(m[0])
+    gy, gx = int(0.2 * (ys.max() - ys.min() + 1)), int(0.2 * (xs.max() - xs.min() + 1))
+    sl = (slice(max(ys.min() - gy, 0), min(ys.max() + gy, H - 1) + 1), slice(max(xs.min() - gx, 0), min(xs.max() + gx, W - 1) + 1))
+    _hist_test(pc.env_pix[0].numpy(), flat[sl][~m[0][sl]], cfg.n_env)
+    again = build_point_clouds(*args, torch.Generator().manual_seed(11))
+    rle = build_point_clouds(args[0], RLEMasks(mk.encode(m), (H, W)), *args[2:], torch.Generator().manual_seed(11))
+    other = build_point_clouds(*args, torch.Generator().manual_seed(12))
+    for f in ("fg_pix", "env_pix", "fg", "env"):
+        assert torch.equal(getattr(again, f), getattr(pc, f)) and torch.equal(getattr(rle, f), getattr(pc, f)), f
+    assert not torch.equal(other.fg_pix, pc.fg_pix)
+
+
+def test_features_are_views_of_one_channel_first_buffer():
+    """fg / env are (K, n, C) views of one (K, 8, n) buffer; the network gives the same
+    embeddings from them as from contiguous copies."""
+    from motskit.models.pointtrack.network import PointTrackNet
+
+    img, m, cls = random_frame(9)
+    cfg = PointCloudConfig(n_fg=40, n_env=20)
+    pc = build_point_clouds(torch.from_numpy(img), torch.from_numpy(m), torch.from_numpy(cls), cfg,
+                            torch.Generator().manual_seed(0))
+    assert pc.fg.shape == (len(m), 40, 5) and pc.env.shape == (len(m), 20, 8)
+    assert pc.fg.untyped_storage().data_ptr() == pc.env.untyped_storage().data_ptr()
+    assert pc.fg.transpose(1, 2).stride(2) == 1
+    torch.manual_seed(0)
+    net = PointTrackNet().eval()
+    with torch.no_grad():
+        a = net(pc.fg, pc.env, pc.box)
+        b = net(pc.fg.contiguous(), pc.env.contiguous(), pc.box)
+    torch.testing.assert_close(a, b, atol=1e-6, rtol=0)

@@ -108,22 +108,29 @@ def box_code(boxes: torch.Tensor, image_size: tuple[int, int], cfg: PointCloudCo
 
 
 class _Bitmaps:
-    """(M, H, W) bool masks as the point cloud builder reads them."""
+    """(M, H, W) bool masks as the point cloud builder reads them (flat uint8 0/1 storage)."""
 
     def __init__(self, masks: torch.Tensor):
-        self.u8 = masks.view(torch.uint8) if masks.dtype == torch.bool else (masks != 0).view(torch.uint8)
+        u8 = masks.view(torch.uint8) if masks.dtype == torch.bool else (masks != 0).view(torch.uint8)
+        self.u8 = u8.contiguous()
+        self.flat = self.u8.reshape(-1)
         self.shape, self.device = tuple(masks.shape), masks.device
 
     def lookup(self, j: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
         """Mask j[r]'s values (uint8 0/1) at flat pixel positions pix[r] -> pix.shape."""
         hw = self.shape[1] * self.shape[2]
-        return self.u8.reshape(-1).index_select(0, (pix + (j * hw)[:, None]).reshape(-1)).view(pix.shape)
+        return self.flat.index_select(0, (pix + (j * hw).to(pix.dtype)[:, None]).reshape(-1)).view(pix.shape)
+
+    def lookup_stack(self, q: torch.Tensor, j: np.ndarray, moff: np.ndarray) -> torch.Tensor:
+        """Values at positions q in the flat mask stack (q = j * H * W + y * W + x; row r of
+        q in mask j[r], which starts at moff[r])."""
+        return self.flat.index_select(0, q.reshape(-1)).view(q.shape)
 
     def boxes(self) -> torch.Tensor:
         return mask_boxes(self.u8)
 
     def box_stats(self, geo):
-        return _box_stats(self.u8, geo, self.device)
+        return _box_stats(self.flat, self.shape, geo, self.device)
 
     def region(self, j: int, a: int, b: int, c: int, d: int) -> torch.Tensor:
         return self.u8[j, a:b, c:d]
@@ -160,10 +167,15 @@ class RLEMasks:
 
     def lookup(self, j: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
         _, H, W = self.shape
+        pix = pix.to(torch.int64)
         y = torch.div(pix, W, rounding_mode="floor")
         q = (pix - y * W) * H + y + (j * (H * W))[:, None]  # column-major position in the stack
         r = torch.searchsorted(self.ends, q, right=True) - self.first[j][:, None]
         return (r & 1).to(torch.uint8)
+
+    def lookup_stack(self, q: torch.Tensor, j: np.ndarray, moff: np.ndarray) -> torch.Tensor:
+        t = lambda a: torch.from_numpy(np.asarray(a, dtype=np.int64)).to(self.device)  # noqa: E731
+        return self.lookup(t(j), q.to(torch.int64) - t(moff)[:, None])
 
     def boxes(self) -> torch.Tensor:
         from motskit.data.masks import rle_boxes
@@ -177,7 +189,7 @@ class RLEMasks:
         _, H, _ = self.shape
         k = len(geo)
         dev = self.device
-        sel = torch.tensor([g[0] for g in geo], dtype=torch.int64, device=dev)
+        sel = torch.as_tensor(np.asarray(geo, dtype=np.int64).reshape(k, 5)[:, 0], device=dev)
         ones = (self.run_index & 1) == 1
         e = self.local_ends[ones]
         s = e - self.runs[ones]
@@ -230,6 +242,10 @@ def build_point_clouds(
     pass over the masks). Injected samples instead of sampling: fg_pix / env_pix (K, n) flat
     pixel positions y * W + x (checked to lie on the mask / environment), or fg_idx /
     env_idx (K, n) ranks into the pixel lists (the other one is drawn by `sample_ranks`).
+
+    fg / env come back as (K, n, C) views of one channel-first (K, 8, ~n_fg + n_env) buffer
+    (what the network's 1-d convolutions read); fg_pix / env_pix as views of one (K, ~n)
+    tensor; fg_idx / env_idx, when not injected, as broadcast -1s.
     """
     dev = masks.device
     if len(masks.shape) != 3 or tuple(image.shape[:2]) != tuple(masks.shape[1:]) or image.dim() != 3 or image.shape[2] != 3:
@@ -240,128 +256,154 @@ def build_point_clouds(
         raise ValueError(f"{len(classes)} classes for {m_all} masks")
     sel = torch.arange(m_all, device=dev) if select is None else torch.as_tensor(select, device=dev).to(torch.int64)
     k = len(sel)
+    nf, ne = cfg.n_fg, cfg.n_env
     src = masks if isinstance(masks, RLEMasks) else _Bitmaps(masks)
 
     # tight boxes of all M masks: given (e.g. from the RLEs), or from one pass over the masks
     boxes = src.boxes() if boxes is None else torch.as_tensor(boxes, device=dev).to(torch.int64).reshape(m_all, 4)
-    # box geometry of the K objects on the host (a few dozen numbers: numpy's per-op cost
-    # is a fraction of torch's), moved to the device in one piece
-    sel_np = sel.cpu().numpy()
-    tb = boxes[sel].cpu().numpy()
-    ne = (tb[:, 2] > tb[:, 0]) & (tb[:, 3] > tb[:, 1])
-    x0 = np.where(ne, tb[:, 0], 0); y0 = np.where(ne, tb[:, 1], 0)
-    x1 = np.where(ne, tb[:, 2] - 1, 0); y1 = np.where(ne, tb[:, 3] - 1, 0)  # inclusive
-    bh = (y1 - y0 + 1) * ne
-    bw = x1 - x0 + 1
-    gy = np.floor(cfg.grow * bh.astype(np.float64)).astype(np.int64)
-    gx = np.floor(cfg.grow * bw.astype(np.float64)).astype(np.int64)
-    cy0 = np.maximum(y0 - gy, 0); cy1 = np.minimum(y1 + gy, H - 1)
-    cx0 = np.maximum(x0 - gx, 0); cx1 = np.minimum(x1 + gx, W - 1)
-    ch = (cy1 - cy0 + 1) * ne
-    cw = cx1 - cx0 + 1
-    # mask pixels and centre of mass from row / column sums over the tight boxes only
-    geo = np.stack([sel_np, y0, y0 + bh, x0, x1 + 1], 1).tolist()
-    # environment categories: the other masks whose boxes meet the object's crop
+    # box geometry, environment pairs and box codes of the K objects on the host (a few
+    # dozen numbers each: numpy's per-op cost is a fraction of torch's), as (x, y) columns
+    sel_np = np.arange(m_all) if select is None else sel.cpu().numpy()
+    cls_np = classes.cpu().numpy()
     mbn = boxes.cpu().numpy()
-    meet = ((mbn[None, :, 0] <= cx1[:, None]) & (mbn[None, :, 2] > cx0[:, None])
-            & (mbn[None, :, 1] <= cy1[:, None]) & (mbn[None, :, 3] > cy0[:, None]) & ne[:, None])  # (K, M)
+    tb = mbn[sel_np]
+    nz = (tb[:, 2] > tb[:, 0]) & (tb[:, 3] > tb[:, 1])
+    tb = tb * nz[:, None]  # tight boxes, zeros for empty masks
+    lo, hi = tb[:, :2], tb[:, 2:]  # (x, y) corners, hi exclusive
+    gr = np.floor(cfg.grow * (hi - lo)).astype(np.int64)  # int(0.2 w), int(0.2 h)
+    clo = np.maximum(lo - gr, 0)
+    chi = np.minimum(hi + gr, np.array([W, H]))  # grown box, clipped, exclusive
+    csz = chi - clo
+    # environment categories: the other masks whose boxes meet the object's crop
+    meet = ((mbn[None, :, :2] < chi[:, None]).all(2) & (mbn[None, :, 2:] > clo[:, None]).all(2)) & nz[:, None]  # (K, M)
     meet[np.arange(k), sel_np] = False
     pk_np, pj_np = np.nonzero(meet)
-    gt = torch.from_numpy(np.stack([x0, y0, x1, y1, bh, bw, cy0, cy1, cx0, cx1, ch, cw, ne,
-                                    x0 * ne, y0 * ne, (x1 + 1) * ne, (y1 + 1) * ne]).astype(np.int64)).to(dev)
-    x0, y0, x1, y1, bh, bw, cy0, cy1, cx0, cx1, ch, cw, nonempty = gt[:13].unbind(0)
-    tight = gt[13:].t().contiguous()  # (K, 4) tight boxes, zeros for empty masks
-    nonempty = nonempty.bool()
 
-    fg_count, cy, cx = src.box_stats(geo)
-    env_count = ch * cw - fg_count
+    # mask pixels and centre of mass from row / column sums over the tight boxes only
+    fg_count, cy, cx = src.box_stats(np.stack([sel_np, lo[:, 1], hi[:, 1], lo[:, 0], hi[:, 0]], 1))
+    fg_np = fg_count.cpu().numpy()
+    env_np = csz[:, 0] * csz[:, 1] - fg_np
+    env_count = torch.from_numpy(env_np).to(dev)
     injected_ranks = fg_idx is not None or env_idx is not None
-    if injected_ranks:
-        if not isinstance(src, _Bitmaps):
-            raise ValueError("injected ranks need bitmap masks (inject pixel positions with RLE masks)")
-        fpix, epix, fg_idx, env_idx = _rank_pixels(src.u8, sel, cy0, cx0, ch, cw, nonempty, W, cfg, generator,
-                                                   fg_idx, env_idx)
-    elif fg_pix is not None or env_pix is not None:
-        if fg_pix is None or env_pix is None:
-            raise ValueError("inject both fg_pix and env_pix")
-        fpix = torch.as_tensor(fg_pix, device=dev).to(torch.int64)
-        epix = torch.as_tensor(env_pix, device=dev).to(torch.int64)
-        _check_pixels(src, sel, fpix, epix, (k, cfg.n_fg), (k, cfg.n_env), fg_count, env_count,
-                      cy0, cy1, cx0, cx1, W)
+    if injected_ranks or fg_pix is not None or env_pix is not None:
+        t = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.int64)).to(dev)  # noqa: E731
+        if injected_ranks:
+            if not isinstance(src, _Bitmaps):
+                raise ValueError("injected ranks need bitmap masks (inject pixel positions with RLE masks)")
+            fpix, epix, fg_idx, env_idx = _rank_pixels(src.u8, sel, t(clo[:, 1]), t(clo[:, 0]), t(csz[:, 1]),
+                                                       t(csz[:, 0]), t(nz).bool(), W, cfg, generator, fg_idx, env_idx)
+        else:
+            if fg_pix is None or env_pix is None:
+                raise ValueError("inject both fg_pix and env_pix")
+            fpix = torch.as_tensor(fg_pix, device=dev).to(torch.int64)
+            epix = torch.as_tensor(env_pix, device=dev).to(torch.int64)
+            _check_pixels(src, sel, fpix, epix, (k, nf), (k, ne), fg_count, env_count,
+                          t(clo[:, 1]), t(chi[:, 1] - 1), t(clo[:, 0]), t(chi[:, 0] - 1), W)
+        pix = torch.cat([fpix, epix], 1)
+        fcol, ecol = slice(0, nf), slice(nf, nf + ne)
     else:
-        regions = torch.cat([torch.stack([y0, x0, bh, bw], 1), torch.stack([cy0, cx0, ch, cw], 1)])
-        fpix, epix = _accept_sample(src, sel, regions, fg_count, env_count, cfg.n_fg, cfg.n_env, generator)
+        regions = np.concatenate([np.stack([lo[:, 1], lo[:, 0], hi[:, 1] - lo[:, 1], hi[:, 0] - lo[:, 0]], 1),
+                                  np.stack([clo[:, 1], clo[:, 0], csz[:, 1], csz[:, 0]], 1)])
+        pix = _accept_sample(src, sel_np, regions, np.concatenate([fg_np, env_np]), nf, ne, generator)
+        fcol, ecol = slice(1, nf + 1), slice(nf + 2, nf + ne + 2)  # the sampler's layout (see there)
+        fpix, epix = pix[:, fcol], pix[:, ecol]
     if not injected_ranks:
-        fg_idx = torch.full((k, cfg.n_fg), -1, dtype=torch.int64, device=dev)
-        env_idx = torch.full((k, cfg.n_env), -1, dtype=torch.int64, device=dev)
+        fg_idx = torch.full((k, 1), -1, dtype=torch.int64, device=dev).expand(k, nf)
+        env_idx = torch.full((k, 1), -1, dtype=torch.int64, device=dev).expand(k, ne)
 
-    # features of all points in one gather; offsets to the centre of mass (pixel positions
-    # are exact in float32 below 2^24 = 16.7 M pixels; larger images take float64)
-    nf = cfg.n_fg
-    pix = torch.cat([fpix, epix], 1)
-    col = image.reshape(H * W, 3).index_select(0, pix.reshape(-1)).view(k, -1, 3).to(torch.float32).div_(255.0)
+    # features of all points, written into one channel-first buffer: B, G, R, dv, du, code
+    n = pix.shape[1]
+    feat = torch.empty((k, 8, n), dtype=torch.float32, device=dev)
+    ip = pix.to(torch.int32) if H * W * 3 < 2 ** 31 else pix
+    ar3 = torch.arange(3, dtype=ip.dtype, device=dev)
+    col = image.reshape(-1).index_select(0, (ip * torch.tensor(3, dtype=ip.dtype, device=dev)).unsqueeze(1)
+                                         .add(ar3[None, :, None]).view(-1))
+    torch.div(col.view(k, 3, n), 255.0, out=feat[:, :3])
+    # offsets to the centre of mass (pixel positions are exact in float32 below 2^24 = 16.7 M
+    # pixels; larger images take float64)
     ft = torch.float32 if H * W < 2 ** 24 else torch.float64
-    pf = pix.to(ft)
-    py = (pf / W).floor_()
-    px = pf - py * W
-    dy = ((py - cy.to(ft)[:, None]) / cfg.offset_scale).to(torch.float32)[..., None]
-    dx = ((px - cx.to(ft)[:, None]) / cfg.offset_scale).to(torch.float32)[..., None]
+    pf = ip.to(ft)
+    py = pf.div(W).floor_()
+    px = pf.sub_(py, alpha=W)
+    torch.sub(py, cy.to(ft)[:, None], out=feat[:, 3])
+    torch.sub(px, cx.to(ft)[:, None], out=feat[:, 4])
+    feat[:, 3:5].div_(cfg.offset_scale)
 
     # environment category codes: look the sampled pixels up in the other masks whose
-    # boxes meet the object's crop; priority same class > other class > ignore > background
-    pk, pj = (torch.from_numpy(a.astype(np.int64)).to(dev) for a in (pk_np, pj_np))
-    own = classes[sel]
+    # boxes meet the object's crop; priority same class > other class > ignore > background,
+    # the best over each object's pairs (contiguous: pk is sorted) from a padded (K, P, n_env)
+    # gather of the pairs' priorities (a zero row pads)
     if cfg.class_aware:
-        prio = torch.where(classes[pj] == own[pk], 3, torch.where(classes[pj] == IGNORE, 1, 2))
+        prio = np.where(cls_np[pj_np] == cls_np[sel_np][pk_np], 3, np.where(cls_np[pj_np] == IGNORE, 1, 2))
     else:
-        prio = torch.where(classes[pj] == own[pk], 3, 0)
-    best = torch.zeros((k, cfg.n_env), dtype=torch.uint8, device=dev)  # (K, n_env) best priority
-    if len(pk):
-        hit = src.lookup(pj, epix.index_select(0, pk))
-        best.scatter_reduce_(0, pk[:, None].expand_as(hit), hit * prio.to(torch.uint8)[:, None], "amax")
+        prio = np.where(cls_np[pj_np] == cls_np[sel_np][pk_np], 3, 0)
+    npair = len(pk_np)
+    if npair:
+        per = np.bincount(pk_np, minlength=k)
+        rank = np.arange(npair) - np.repeat(np.cumsum(per) - per, per)
+        pad = np.full((k, int(per.max())), npair, dtype=np.int64)
+        pad[pk_np, rank] = np.arange(npair)
+        pk, pj, pp, pd = (torch.from_numpy(a).to(dev) for a in (pk_np.astype(np.int64), pj_np.astype(np.int64),
+                                                               prio.astype(np.uint8)[:, None], pad.reshape(-1)))
+        hit = src.lookup(pj, ip[:, ecol].index_select(0, pk)).mul_(pp)
+        hit = torch.cat([hit, hit.new_zeros(1, ne)]).index_select(0, pd).view(k, -1, ne)
+        best = hit.amax(1).to(torch.int32)
+    else:
+        best = torch.zeros((k, ne), dtype=torch.int32, device=dev)
     table = torch.tensor([CATEGORY_CODES[c] for c in (LABEL_BACKGROUND, LABEL_IGNORE, LABEL_OTHER_CLASS,
                                                       LABEL_SAME_CLASS)], dtype=torch.float32, device=dev)
-    code = table.index_select(0, best.reshape(-1).to(torch.int64)).view(k, -1, 3)
-    fg_feat = torch.cat([col[:, :nf], dy[:, :nf], dx[:, :nf]], 2)
-    env_feat = torch.cat([col[:, nf:], dy[:, nf:], dx[:, nf:], code], 2)
+    feat[:, 5:, ecol].copy_(table.t().index_select(1, best.view(-1)).view(3, k, ne).transpose(0, 1))
+    fg_feat = feat[:, :5, fcol].transpose(1, 2)
+    env_feat = feat[:, :, ecol].transpose(1, 2)
     # objects without mask / environment pixels: all-zero features (as PointTrack)
-    zero_fg, zero_env = fg_count == 0, env_count <= 0
-    if bool(zero_fg.any()):
-        fg_feat[zero_fg] = 0
-    if bool(zero_env.any()):
-        env_feat[zero_env] = 0
+    for i in np.flatnonzero(fg_np == 0).tolist():
+        fg_feat[i] = 0
+    for i in np.flatnonzero(env_np <= 0).tolist():
+        env_feat[i] = 0
 
     if train and cfg.shift_sigma > 0:
         fg_feat[..., 3:5] += torch.randn(fg_feat[..., 3:5].shape, generator=generator, device=dev) * cfg.shift_sigma
         env_feat[..., 3:5] += torch.randn(env_feat[..., 3:5].shape, generator=generator, device=dev) * cfg.shift_sigma
 
-    bcode = box_code(tight, (H, W), cfg) * nonempty[:, None]
-    return PointClouds(fg_feat, env_feat, bcode, fg_idx, env_idx, fg_count, env_count, tight,
-                       torch.stack([cy, cx], dim=1), fpix, epix)
+    bcode = torch.from_numpy(_box_code_np(tb, (H, W), cfg) * nz[:, None].astype(np.float32)).to(dev)
+    return PointClouds(fg_feat, env_feat, bcode, fg_idx, env_idx, fg_count, env_count,
+                       torch.from_numpy(tb.astype(np.int64)).to(dev), torch.stack([cy, cx], dim=1), fpix, epix)
 
 
-def _box_stats(u8, geo, dev):
+def _box_code_np(boxes: np.ndarray, image_size: tuple[int, int], cfg: PointCloudConfig) -> np.ndarray:
+    """`box_code` in float32 numpy on the host for one frame's (K, 4) boxes."""
+    h, w = KITTI_SIZE if cfg.box_norm == "kitti" else image_size
+    b = boxes.astype(np.float32) / np.array([w, h, w, h], dtype=np.float32)
+    v = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2,
+                  b[:, 2] - b[:, 0] + 1, b[:, 3] - b[:, 1] + 1], 1) * np.float32(100)
+    freq = (1.0 / (1000.0 ** (np.arange(cfg.box_freqs, dtype=np.float32) / cfg.box_freqs))).astype(np.float32)
+    a = (v[:, :, None] * freq[None, None, :]).reshape(len(b), -1)
+    return np.concatenate([np.sin(a), np.cos(a)], 1).astype(np.float32)
+
+
+def _box_stats(flat, shape, geo, dev):
     """Mask pixels and centre of mass (row, col; float64, exact sums) of objects given as
-    [mask index, row0, row1, col0, col1] (exclusive) lists: two reductions per object over
-    its tight box (nothing outside it is read)."""
+    (K, 5) [mask index, row0, row1, col0, col1] (exclusive): a row and a column sum over each
+    tight box only (a strided view: nothing outside the box is read), then segment sums."""
     k = len(geo)
     if not k:
         z = torch.zeros(0, dtype=torch.int64, device=dev)
         return z, z.to(torch.float64), z.to(torch.float64)
-    rows, cols = [], []
+    _, H, W = shape
     # row / column sums are at most W / H: int16 is exact (and about twice as fast) below 2^15
-    acc = torch.int16 if max(u8.shape[1], u8.shape[2]) < 2 ** 15 else torch.int32
-    for j, a, b, c, d in geo:
-        v = u8[j, a:b, c:d]
+    acc = torch.int16 if max(H, W) < 2 ** 15 else torch.int32
+    g = np.asarray(geo, dtype=np.int64).reshape(k, 5)
+    nr, nc = g[:, 2] - g[:, 1], g[:, 4] - g[:, 3]
+    o0 = flat.storage_offset()
+    rows, cols = [], []
+    for j, a, b, c, d in g.tolist():
+        v = flat.as_strided((b - a, d - c), (W, 1), o0 + (j * H + a) * W + c)
         rows.append(v.sum(1, dtype=acc))
         cols.append(v.sum(0, dtype=acc))
-    g = np.asarray(geo, dtype=np.int64).reshape(k, 5)
-    # segment ids and absolute row / column of every row / column sum, built on the host
-    nr, nc = g[:, 2] - g[:, 1], g[:, 4] - g[:, 3]
-    seg_r, seg_c = np.repeat(np.arange(k), nr), np.repeat(np.arange(k), nc)
+    # weights of the sums: rows (1, row), columns (column), by segment
     r_abs = np.arange(nr.sum()) - np.repeat(np.cumsum(nr) - nr - g[:, 1], nr)
     c_abs = np.arange(nc.sum()) - np.repeat(np.cumsum(nc) - nc - g[:, 3], nc)
-    seg_r, seg_c, r_abs, c_abs = (torch.from_numpy(x).to(dev) for x in (seg_r, seg_c, r_abs, c_abs))
+    seg_r, seg_c, r_abs, c_abs = (torch.from_numpy(x).to(dev) for x in (np.repeat(np.arange(k), nr), np.repeat(np.arange(k), nc), r_abs, c_abs))
     rv, cv = torch.cat(rows).to(torch.int64), torch.cat(cols).to(torch.int64)
     z = torch.zeros(k, dtype=torch.int64, device=dev)
     cnt = z.index_add(0, seg_r, rv)
@@ -375,73 +417,100 @@ def _box_stats(u8, geo, dev):
 _EXACT_BELOW = 1 / 32
 
 
-def _accept_sample(src, sel, regions, fg_count, env_count, n_fg, n_env, generator):
+def _accept_sample(src, sel, regions, good, n_fg, n_env, generator):
     """Uniform samples with replacement of the mask pixels in each object's tight box and of
-    the non-mask pixels in its grown box -> flat pixel positions (K, n_fg), (K, n_env).
+    the non-mask pixels in its grown box -> (K, n_fg + n_env + 2) int64 flat pixel positions:
+    per object [-, n_fg mask points, -, n_env environment points] (- : a pixel of the box).
 
-    regions: (2K, 4) (row0, col0, h, w): K tight boxes, then K grown boxes. Candidates are
-    drawn uniformly in a region (one float64 uniform each: the row from u * h, the column
-    from the fraction); the first n whose mask value is the wanted one (1 in the tight box,
-    0 in the grown box) are kept, in rounds until every object has its n. Objects whose
-    acceptance rate is below 1/32 are drawn from their exact pixel list; objects with no
-    such pixel get their region's first pixel (their features are zeroed)."""
-    k = len(sel)
-    fg = _accept_block(src, sel, regions[:k], fg_count, n_fg, 1, generator)
-    env = _accept_block(src, sel, regions[k:], env_count, n_env, 0, generator)
-    return fg, env
-
-
-def _accept_block(src, sel, regions, good, n, want, generator):
+    regions: (2K, 4) numpy (row0, col0, h, w): K tight boxes, then K grown boxes; good: (2K,)
+    their mask pixels, then their environment pixels. All 2K rows are sampled together.
+    A candidate is one 31-bit draw of the generator (int32 `random_`): its low 16 bits give
+    the row, its high 15 bits the column, each by Lemire's multiply-shift with rejection
+    (a part x in [0, 2^b) gives (x * h) >> b, rejected when (x * h) mod 2^b < 2^b mod h), so
+    every pixel of the region is exactly equally likely. The first n candidates whose mask
+    value is the wanted one (1 in the tight box, 0 in the grown box) are kept, in rounds
+    until every row has its n. Rows whose acceptance rate is below 1/32 (or with a region
+    side beyond the 15 / 16 bits) are drawn from their exact pixel list; rows with no such
+    pixel get their region's first pixel (their features are zeroed)."""
     dev = src.device
+    m_all, H, W = src.shape
     k = len(sel)
-    W = src.shape[2]
-    # per-object bookkeeping (K numbers) on the host; the candidates on the device
-    rg, gd = regions.cpu().numpy(), good.cpu().numpy()
-    r0, c0, h, w = rg.T
-    base_np = r0 * W + c0
-    p = gd.astype(np.float64) / np.maximum(h * w, 1).astype(np.float64)
-    exact = (gd > 0) & (p < _EXACT_BELOW)
-    filled = ((gd == 0) * n + exact * n).astype(np.int64)  # done from the start: empty or exact
-    base = torch.from_numpy(base_np.astype(np.int64)).to(dev)
-    hf, wf, basef = torch.from_numpy(np.stack([h, w, base_np]).astype(np.float64)).to(dev).unbind(0)
-    out = base[:, None].repeat(1, n + 1)  # column n: where rejected candidates go
-    flip = 1 - want  # accepted = mask value XOR flip
+    r0, c0, h, w = (regions[:, i].astype(np.int64) for i in range(4))
+    nrow = np.repeat([n_fg, n_env], k)
+    # output: per object [trash, n_fg slots, trash, n_env slots], then one last trash slot;
+    # a row's rejected candidates go to its own trash slot, those beyond its n to the next
+    blk = n_fg + n_env + 2
+    tslot = np.concatenate([np.arange(k) * blk, np.arange(k) * blk + n_fg + 1])
+    moff = np.tile(sel.astype(np.int64), 2) * (H * W)
+    gbase = moff + r0 * W + c0
+    area = np.maximum(h * w, 1)
+    th, tw = (1 << 16) % np.maximum(h, 1), (1 << 15) % np.maximum(w, 1)  # Lemire rejection thresholds
+    p = good / area * (1 - th / 2 ** 16) * (1 - tw / 2 ** 15)  # acceptance rate of a candidate
+    fits = (h <= 2 ** 15) & (w <= 2 ** 15)
+    exact = (good > 0) & ((good / area < _EXACT_BELOW) | ~fits)
+    filled = np.where((good == 0) | exact, nrow, 0)
+    small = m_all * H * W < 2 ** 31
+    idt, inp = (torch.int32, np.int32) if small else (torch.int64, np.int64)
+    buf = torch.empty(k * blk + 1, dtype=idt, device=dev)
+    for s in np.flatnonzero(good == 0).tolist():
+        buf[tslot[s] + 1:tslot[s] + 1 + nrow[s]] = int(gbase[s])
+    c = _int32_constants(dev, W)
+    flip = np.repeat(np.array([0, 1]), k)  # accepted = mask value XOR flip
+    first = True
     while True:
-        todo_np = np.flatnonzero(filled < n)
-        if len(todo_np) == 0:
+        todo = np.flatnonzero(filled < nrow)
+        if len(todo) == 0:
             break
-        every = len(todo_np) == k
-        todo = torch.from_numpy(todo_np.astype(np.int64)).to(dev)
-        ix = slice(None) if every else todo
-        # candidates: the neediest object's expectation plus ~4 sigma of its accepted
-        # count (a second round is rare), capped at 2.5 n
-        rem, pt = (n - filled[todo_np]).astype(np.float64), p[todo_np]
-        m = int(min(float(((rem + 4 * np.sqrt(rem * (1 - pt)) + 4) / pt).max()), 2.5 * n + 64))
-        q = torch.rand((len(todo_np), m), generator=generator, dtype=torch.float64, device=dev).mul_(hf[ix, None])
-        row = q.floor()
-        col = q.sub_(row).mul_(wf[ix, None]).floor_()  # the fraction is uniform too: the column
-        cand = col.add_(row, alpha=W).add_(basef[ix, None]).to(torch.int64)  # exact below 2^53
-        val = src.lookup(sel[ix], cand)
-        pos = torch.cumsum(val ^ flip if flip else val, 1, dtype=torch.int64)  # accepted so far
-        ft = torch.from_numpy(filled[todo_np]).to(dev)
-        done = (pos[:, -1] + ft).clamp(max=n)
-        # slot of each candidate: its accepted rank, or column n (rejected, or beyond n)
-        rej = val ^ want if want else val  # uint8 0/1
-        slot = pos.add_(ft[:, None] - 1).add_(rej, alpha=2 * n + 2).clamp_(max=n)
-        if every:
-            out.scatter_(1, slot, cand)
-        else:
-            sub = out[todo]
-            sub.scatter_(1, slot, cand)
-            out[todo] = sub
-        filled[todo_np] = done.cpu().numpy()
+        # candidates: the neediest row's expectation plus ~4 sigma of its accepted count (a
+        # second round is rare), capped at 2.5 n
+        rem, pt = (nrow - filled)[todo].astype(np.float64), p[todo]
+        m = int(min(float(((rem + 4 * np.sqrt(rem * (1 - pt)) + 4) / pt).max()), 2.5 * nrow[todo].max() + 64))
+        prm = torch.from_numpy(np.stack([h, w, th, tw, flip, filled, nrow + 1, tslot], 1)[todo].astype(np.int32)).to(dev)
+        hh, ww, thh, tww, fl, ft, cap, ts = (prm[:, i:i + 1] for i in range(8))
+        r = torch.empty((len(todo), m), dtype=torch.int32, device=dev).random_(generator=generator)
+        row, col, ok = _cells(r, hh, ww, thh, tww, c)
+        cand = row.mul_(c[W]).add_(col).to(idt).add_(torch.from_numpy(gbase[todo, None].astype(inp)).to(dev))
+        val = src.lookup_stack(cand, np.tile(sel, 2)[todo], moff[todo])
+        acc = val.to(torch.int32).bitwise_xor_(fl).bitwise_and_(ok)
+        pos = torch.cumsum(acc, 1, dtype=torch.int32)  # accepted so far
+        got = pos[:, -1].tolist()
+        if not first:
+            pos.add_(ft)
+        slot = pos.mul_(acc).clamp_(max=cap).add_(ts)
+        buf.scatter_(0, slot.view(-1).to(torch.int64), cand.view(-1))
+        filled[todo] = np.minimum(filled[todo] + np.asarray(got, dtype=np.int64), nrow[todo])
+        first = False
     for s in np.flatnonzero(exact).tolist():  # rare: thin masks in big boxes, exact lists
-        a, b, hh, ww = (int(v) for v in rg[s])
-        pl = (src.region(int(sel[s]), a, a + hh, b, b + ww).reshape(-1) == want).nonzero().reshape(-1)
-        r = sample_ranks(torch.tensor([len(pl)], device=dev), n, generator)[0]
-        loc = pl[r]
-        out[s, :n] = base[s] + torch.div(loc, ww, rounding_mode="floor") * W + loc % ww
-    return out[:, :n]
+        a, b, hh_, ww_ = int(r0[s]), int(c0[s]), int(h[s]), int(w[s])
+        pl = (src.region(int(sel[s % k]), a, a + hh_, b, b + ww_).reshape(-1) == (1 if s < k else 0)).nonzero().reshape(-1)
+        rk = sample_ranks(torch.tensor([len(pl)], device=dev), int(nrow[s]), generator)[0]
+        loc = pl[rk]
+        buf[tslot[s] + 1:tslot[s] + 1 + nrow[s]] = (int(gbase[s]) + torch.div(loc, ww_, rounding_mode="floor") * W
+                                                    + loc % ww_).to(idt)
+    buf[torch.from_numpy(tslot).to(dev)] = torch.from_numpy(gbase.astype(inp)).to(dev)  # valid pixels
+    return buf[:k * blk].view(k, blk).to(torch.int64).sub_(torch.from_numpy(moff[:k, None]).to(dev))
+
+
+def _int32_constants(dev, *extra) -> dict:
+    """0-dim int32 constants for `_cells` (a Python scalar takes a slower path in int32 ops)."""
+    keys = (0xFFFF, 0x7FFF, 16, 15, 31, 1) + tuple(extra)
+    return dict(zip(keys, torch.tensor(keys, dtype=torch.int32, device=dev).unbind()))
+
+
+def _cells(r, h, w, th, tw, c):
+    """31-bit draws r (int32, consumed) -> (row, col, ok) of cells of (h, w) regions (rows of
+    r; h, w, th = 2^16 mod h, tw = 2^15 mod w broadcast against r, h, w <= 2^15): row from the
+    low 16 bits, column from the high 15 bits, each by Lemire's multiply-shift; ok is 0 where
+    either part falls in its rejection zone, and every cell then has the same number of
+    accepted draws: (2^16 div h) * (2^15 div w)."""
+    x = (r & c[0xFFFF]).mul_(h)
+    row = x >> c[16]
+    x.bitwise_and_(c[0xFFFF]).sub_(th)  # < 0: row part rejected
+    y = r.bitwise_right_shift_(c[16]).mul_(w)
+    col = y >> c[15]
+    y.bitwise_and_(c[0x7FFF]).sub_(tw)  # < 0: column part rejected
+    ok = x.bitwise_or_(y).bitwise_right_shift_(c[31]).add_(c[1])  # 1: both kept, 0: rejected
+    return row, col, ok
 
 
 def _rank_pixels(u8, sel, cy0, cx0, ch, cw, nonempty, W, cfg, generator, fg_idx, env_idx):
