@@ -4,7 +4,8 @@ Pseudo ground truth: PointTrack's masks with its ids split into clean tracklets 
 the id jumps (the files reuse ids for other objects, across gaps and even between
 consecutive frames): a link survives only if the gap is <= 10 frames and the centre of mass
 lies within 1 x gap x sqrt(area) of the tracklet's constant-velocity prediction (2x for a
-tracklet's second mask). Detections: the pseudo-GT damaged as a detector
+tracklet's second mask) or within 0.5 x gap x sqrt(area) of its last centre (a noisy last
+velocity must not cut an object that barely moved). Detections: the pseudo-GT damaged as a detector
 would -- missed masks, occlusion gaps of several frames, a few pixels of jitter (masks
 shifted), false positives (real masks from other frames, moved, living 1-3 frames) with
 overlapping score ranges -- ids stripped. Each tracker re-tracks the detections (geometry
@@ -56,14 +57,15 @@ def baseline_config() -> TrackerConfig:
 
 
 def pseudo_gt(seq: Sequence, cls: int, link_gap: int = 10, link_jump: float = 1.0,
-              first_jump: float = 2.0) -> Sequence:
+              first_jump: float = 2.0, still_jump: float = 0.5) -> Sequence:
     """Split PointTrack's ids into clean tracklets with fresh ids (cls*1000 + k, or beyond).
 
     The files reuse ids, across gaps and even between consecutive frames, for other objects.
     Two successive appearances of one id (gap g frames) stay one tracklet only if
     g <= link_gap and the centre of mass lies within link_jump * g * sqrt(area) of where the
-    tracklet's last step velocity puts it (first_jump * g * sqrt(area) of the last centre
-    when the tracklet has only one mask so far).
+    tracklet's last step velocity puts it, or within still_jump * g * sqrt(area) of the last
+    centre (first_jump * g * sqrt(area) of the last centre when the tracklet has only one
+    mask so far). sqrt(area) is the new mask's.
     """
     last: dict[int, tuple] = {}
     k = 0
@@ -81,10 +83,12 @@ def pseudo_gt(seq: Sequence, cls: int, link_gap: int = 10, link_jump: float = 1.
                 pt, pc, pa, pid, pv = prev
                 g = t - pt
                 size = np.sqrt(max(pa, 1))
+                still = np.linalg.norm(cen[j] - pc)
                 if pv is None:
-                    link = g <= link_gap and np.linalg.norm(cen[j] - pc) <= first_jump * g * size
+                    link = g <= link_gap and still <= first_jump * g * size
                 else:
-                    link = g <= link_gap and np.linalg.norm(cen[j] - pc - pv * g) <= link_jump * g * size
+                    link = g <= link_gap and (np.linalg.norm(cen[j] - pc - pv * g) <= link_jump * g * size
+                                              or still <= still_jump * g * size)
                 vel = (cen[j] - pc) / g
             if link:
                 ids[j] = prev[3]
