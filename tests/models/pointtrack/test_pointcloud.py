@@ -369,3 +369,20 @@ def test_features_are_views_of_one_channel_first_buffer():
         a = net(pc.fg, pc.env, pc.box)
         b = net(pc.fg.contiguous(), pc.env.contiguous(), pc.box)
     torch.testing.assert_close(a, b, atol=1e-6, rtol=0)
+
+
+def test_counts_and_centres_of_boxes_over_255_pixels():
+    """Row / column sums are taken in uint8 below 256 pixels and widened above: a mask with
+    a 300 x 280 box and one with a 20 x 300 box give numpy's counts and centres."""
+    H, W = 320, 330
+    yy, xx = np.mgrid[:H, :W]
+    m = np.zeros((3, H, W), bool)
+    m[0] = ((yy - 160) ** 2 / 150 ** 2 + (xx - 150) ** 2 / 140 ** 2) < 1
+    m[1, 10:30, 5:305] = (xx[10:30, 5:305] % 3) > 0
+    m[2, 200:210, 300:320] = True
+    pc = build_point_clouds(torch.zeros((H, W, 3), dtype=torch.uint8), torch.from_numpy(m), torch.tensor([1, 1, 2]),
+                            PointCloudConfig(n_fg=8, n_env=8), torch.Generator().manual_seed(0))
+    for i in range(3):
+        ys, xs = np.nonzero(m[i])
+        assert pc.fg_count[i] == len(ys)
+        np.testing.assert_allclose(pc.centres[i].numpy(), [ys.mean(), xs.mean()], rtol=0, atol=1e-9)

@@ -13,16 +13,21 @@ Colour order is BGR (what OpenCV reads, as PointTrack). An object without enviro
 pixels gets all-zero environment features (as PointTrack); an empty mask all zeros.
 
 Sampling (`_accept_sample`): candidates uniform in the object's tight box (foreground) or
-grown box (environment), read from the mask at those pixels, the first n accepted kept.
-Accepted candidates are i.i.d. uniform over the mask (resp. box minus mask) pixels, the
-distribution of sampling with replacement from the pixel lists; objects whose acceptance
-rate is tiny are sampled exactly from their pixel list instead. No full-frame pass per
-object: counts and centres of mass come from reductions over the tight box only, boxes from
-the caller (e.g. the RLEs) or from one pass over all masks, environment categories from
-the other masks at the sampled pixels. Samples are returned as flat pixel positions
-(`fg_pix`, `env_pix`: y * W + x) and can be injected back; ranks into the row-major pixel
-lists (`fg_idx`, `env_idx`, as the numpy reference takes them) can be injected too, which
-samples nothing (`sample_ranks`) and is how the tests compare object by object.
+grown box (environment), read from the mask at those pixels, the first n accepted kept; the
+foreground and environment rows of all objects are sampled in one pass. A candidate is one
+31-bit integer draw of the generator, mapped to a cell of the box by Lemire's multiply-shift
+with rejection (row from 16 bits, column from 15), so every pixel of the box is exactly
+equally likely. Accepted candidates are i.i.d. uniform over the mask (resp. box minus mask)
+pixels, the distribution of sampling with replacement from the pixel lists; objects whose
+acceptance rate is tiny are sampled exactly from their pixel list instead. No full-frame
+pass per object: counts and centres of mass come from reductions over the tight box only,
+boxes from the caller (e.g. the RLEs) or from one pass over all masks, environment
+categories from the other masks at the sampled pixels. Samples are returned as flat pixel
+positions (`fg_pix`, `env_pix`: y * W + x) and can be injected back; ranks into the
+row-major pixel lists (`fg_idx`, `env_idx`, as the numpy reference takes them) can be
+injected too, which samples nothing (`sample_ranks`) and is how the tests compare object by
+object. The features of all points are written into one channel-first (K, 8, n) buffer,
+the layout the network's 1-d convolutions read; `fg` / `env` are (K, n, C) views of it.
 
 Masks are (M, H, W) bool tensors or `RLEMasks` (the frame's RLEs, read without decoding:
 the same seed gives the same points either way).
@@ -299,12 +304,13 @@ def build_point_clouds(
             epix = torch.as_tensor(env_pix, device=dev).to(torch.int64)
             _check_pixels(src, sel, fpix, epix, (k, nf), (k, ne), fg_count, env_count,
                           t(clo[:, 1]), t(chi[:, 1] - 1), t(clo[:, 0]), t(chi[:, 0] - 1), W)
-        pix = torch.cat([fpix, epix], 1)
+        pix = ip = torch.cat([fpix, epix], 1)
         fcol, ecol = slice(0, nf), slice(nf, nf + ne)
     else:
         regions = np.concatenate([np.stack([lo[:, 1], lo[:, 0], hi[:, 1] - lo[:, 1], hi[:, 0] - lo[:, 0]], 1),
                                   np.stack([clo[:, 1], clo[:, 0], csz[:, 1], csz[:, 0]], 1)])
-        pix = _accept_sample(src, sel_np, regions, np.concatenate([fg_np, env_np]), nf, ne, generator)
+        ip = _accept_sample(src, sel_np, regions, np.concatenate([fg_np, env_np]), nf, ne, generator)
+        pix = ip.to(torch.int64)
         fcol, ecol = slice(1, nf + 1), slice(nf + 2, nf + ne + 2)  # the sampler's layout (see there)
         fpix, epix = pix[:, fcol], pix[:, ecol]
     if not injected_ranks:
@@ -314,8 +320,8 @@ def build_point_clouds(
     # features of all points, written into one channel-first buffer: B, G, R, dv, du, code
     n = pix.shape[1]
     feat = torch.empty((k, 8, n), dtype=torch.float32, device=dev)
-    ip = pix.to(torch.int32) if H * W * 3 < 2 ** 31 else pix
-    ar3 = torch.arange(3, dtype=ip.dtype, device=dev)
+    ip = ip.to(torch.int32) if H * W * 3 < 2 ** 31 else pix
+    ar3 = torch.arange(3, dtype=ip.dtype, device=dev)  # single-byte gathers beat 3-byte rows
     col = image.reshape(-1).index_select(0, (ip * torch.tensor(3, dtype=ip.dtype, device=dev)).unsqueeze(1)
                                          .add(ar3[None, :, None]).view(-1))
     torch.div(col.view(k, 3, n), 255.0, out=feat[:, :3])
@@ -345,7 +351,13 @@ def build_point_clouds(
         pad[pk_np, rank] = np.arange(npair)
         pk, pj, pp, pd = (torch.from_numpy(a).to(dev) for a in (pk_np.astype(np.int64), pj_np.astype(np.int64),
                                                                prio.astype(np.uint8)[:, None], pad.reshape(-1)))
-        hit = src.lookup(pj, ip[:, ecol].index_select(0, pk)).mul_(pp)
+        if isinstance(src, _Bitmaps):  # positions in the flat mask stack
+            big = m_all * H * W >= 2 ** 31
+            q = ip[:, ecol].index_select(0, pk).to(torch.int64 if big else torch.int32).add_(
+                torch.from_numpy((pj_np * (H * W))[:, None].astype(np.int64 if big else np.int32)).to(dev))
+            hit = src.lookup_stack(q, pj_np, None).mul_(pp)
+        else:
+            hit = src.lookup(pj, ip[:, ecol].index_select(0, pk)).mul_(pp)
         hit = torch.cat([hit, hit.new_zeros(1, ne)]).index_select(0, pd).view(k, -1, ne)
         best = hit.amax(1).to(torch.int32)
     else:
@@ -390,16 +402,18 @@ def _box_stats(flat, shape, geo, dev):
         z = torch.zeros(0, dtype=torch.int64, device=dev)
         return z, z.to(torch.float64), z.to(torch.float64)
     _, H, W = shape
-    # row / column sums are at most W / H: int16 is exact (and about twice as fast) below 2^15
-    acc = torch.int16 if max(H, W) < 2 ** 15 else torch.int32
+    # a sum of n 0/1 bytes is exact in uint8 (no widening copy) for n < 256, else in int16
+    # (n < 2^15) or int32; torch.cat promotes
+    wide = torch.int16 if max(H, W) < 2 ** 15 else torch.int32
     g = np.asarray(geo, dtype=np.int64).reshape(k, 5)
     nr, nc = g[:, 2] - g[:, 1], g[:, 4] - g[:, 3]
     o0 = flat.storage_offset()
+    u8 = torch.uint8
     rows, cols = [], []
     for j, a, b, c, d in g.tolist():
         v = flat.as_strided((b - a, d - c), (W, 1), o0 + (j * H + a) * W + c)
-        rows.append(v.sum(1, dtype=acc))
-        cols.append(v.sum(0, dtype=acc))
+        rows.append(v.sum(1, dtype=u8 if d - c < 256 else wide))
+        cols.append(v.sum(0, dtype=u8 if b - a < 256 else wide))
     # weights of the sums: rows (1, row), columns (column), by segment
     r_abs = np.arange(nr.sum()) - np.repeat(np.cumsum(nr) - nr - g[:, 1], nr)
     c_abs = np.arange(nc.sum()) - np.repeat(np.cumsum(nc) - nc - g[:, 3], nc)
@@ -419,8 +433,9 @@ _EXACT_BELOW = 1 / 32
 
 def _accept_sample(src, sel, regions, good, n_fg, n_env, generator):
     """Uniform samples with replacement of the mask pixels in each object's tight box and of
-    the non-mask pixels in its grown box -> (K, n_fg + n_env + 2) int64 flat pixel positions:
-    per object [-, n_fg mask points, -, n_env environment points] (- : a pixel of the box).
+    the non-mask pixels in its grown box -> (K, n_fg + n_env + 2) flat pixel positions (int32
+    unless the mask stack has 2^31 pixels or more): per object [-, n_fg mask points, -, n_env
+    environment points] (- : a pixel of the box).
 
     regions: (2K, 4) numpy (row0, col0, h, w): K tight boxes, then K grown boxes; good: (2K,)
     their mask pixels, then their environment pixels. All 2K rows are sampled together.
@@ -488,7 +503,7 @@ def _accept_sample(src, sel, regions, good, n_fg, n_env, generator):
         buf[tslot[s] + 1:tslot[s] + 1 + nrow[s]] = (int(gbase[s]) + torch.div(loc, ww_, rounding_mode="floor") * W
                                                     + loc % ww_).to(idt)
     buf[torch.from_numpy(tslot).to(dev)] = torch.from_numpy(gbase.astype(inp)).to(dev)  # valid pixels
-    return buf[:k * blk].view(k, blk).to(torch.int64).sub_(torch.from_numpy(moff[:k, None]).to(dev))
+    return buf[:k * blk].view(k, blk) - torch.from_numpy(moff[:k, None].astype(inp)).to(dev)
 
 
 def _int32_constants(dev, *extra) -> dict:
