@@ -280,7 +280,8 @@ def build_point_clouds(
     chi = np.minimum(hi + gr, np.array([W, H]))  # grown box, clipped, exclusive
     csz = chi - clo
     # environment categories: the other masks whose boxes meet the object's crop
-    meet = ((mbn[None, :, :2] < chi[:, None]).all(2) & (mbn[None, :, 2:] > clo[:, None]).all(2)) & nz[:, None]  # (K, M)
+    meet = ((mbn[None, :, 0] < chi[:, 0, None]) & (mbn[None, :, 1] < chi[:, 1, None]) & (mbn[None, :, 2] > clo[:, 0, None])
+            & (mbn[None, :, 3] > clo[:, 1, None]) & nz[:, None])  # (K, M)
     meet[np.arange(k), sel_np] = False
     pk_np, pj_np = np.nonzero(meet)
 
@@ -346,9 +347,8 @@ def build_point_clouds(
     npair = len(pk_np)
     if npair:
         per = np.bincount(pk_np, minlength=k)
-        rank = np.arange(npair) - np.repeat(np.cumsum(per) - per, per)
-        pad = np.full((k, int(per.max())), npair, dtype=np.int64)
-        pad[pk_np, rank] = np.arange(npair)
+        ar = np.arange(int(per.max()))
+        pad = np.where(ar < per[:, None], np.cumsum(per)[:, None] - per[:, None] + ar, npair)
         pk, pj, pp, pd = (torch.from_numpy(a).to(dev) for a in (pk_np.astype(np.int64), pj_np.astype(np.int64),
                                                                prio.astype(np.uint8)[:, None], pad.reshape(-1)))
         if isinstance(src, _Bitmaps):  # positions in the flat mask stack
@@ -450,7 +450,7 @@ def _accept_sample(src, sel, regions, good, n_fg, n_env, generator):
     dev = src.device
     m_all, H, W = src.shape
     k = len(sel)
-    r0, c0, h, w = (regions[:, i].astype(np.int64) for i in range(4))
+    r0, c0, h, w = regions.T
     nrow = np.repeat([n_fg, n_env], k)
     # output: per object [trash, n_fg slots, trash, n_env slots], then one last trash slot;
     # a row's rejected candidates go to its own trash slot, those beyond its n to the next
@@ -471,6 +471,7 @@ def _accept_sample(src, sel, regions, good, n_fg, n_env, generator):
         buf[tslot[s] + 1:tslot[s] + 1 + nrow[s]] = int(gbase[s])
     c = _int32_constants(dev, W)
     flip = np.repeat(np.array([0, 1]), k)  # accepted = mask value XOR flip
+    bitmaps = isinstance(src, _Bitmaps)
     first = True
     while True:
         todo = np.flatnonzero(filled < nrow)
@@ -485,7 +486,7 @@ def _accept_sample(src, sel, regions, good, n_fg, n_env, generator):
         r = torch.empty((len(todo), m), dtype=torch.int32, device=dev).random_(generator=generator)
         row, col, ok = _cells(r, hh, ww, thh, tww, c)
         cand = row.mul_(c[W]).add_(col).to(idt).add_(torch.from_numpy(gbase[todo, None].astype(inp)).to(dev))
-        val = src.lookup_stack(cand, np.tile(sel, 2)[todo], moff[todo])
+        val = src.lookup_stack(cand, None if bitmaps else np.tile(sel, 2)[todo], None if bitmaps else moff[todo])
         acc = val.to(torch.int32).bitwise_xor_(fl).bitwise_and_(ok)
         pos = torch.cumsum(acc, 1, dtype=torch.int32)  # accepted so far
         got = pos[:, -1].tolist()
