@@ -15,10 +15,11 @@ motskit.eval is not importable). The oracle outputs the same detections with the
 Sequences are split: `default` was tuned on the TUNE sequences only; the tables report the
 others (REPORT). Timings: tracker.update per frame with masks already decoded (decoding
 reported separately), split into `feat ms` (mask crops, areas, centres of mass: touches every
-mask pixel) and `assoc ms` (prediction, gate, mask IoU, Hungarian, track update, disjoint
-output); a dense run overlays four car sequences for ~30 masks per frame.
+mask pixel), `assoc ms` (prediction, gate, mask IoU, Hungarian, track update, births) and
+`out ms` (the reported masks made disjoint); a dense run overlays four car sequences for ~30
+masks per frame (`--timing-only` runs just that).
 
-    python benchmarks/association.py [--quick] [--split report|tune|all] [--json FILE]
+    python benchmarks/association.py [--quick] [--split report|tune|all] [--timing-only] [--json FILE]
 """
 
 from __future__ import annotations
@@ -179,7 +180,7 @@ def run_tracker(cfg: TrackerConfig, dets: Sequence):
         inp.get_bitmaps()  # decode (RLE -> bitmaps, boxes) outside the timed region
         inp.boxes
         res = tr.update(inp, frame=t)
-        times.append((tr.last_timing["features"], tr.last_timing["associate"]))
+        times.append((tr.last_timing["features"], tr.last_timing["associate"], tr.last_timing["output"]))
         if len(res):  # keep RLEs only: full-frame bitmaps of every frame would not fit in memory
             out[t] = Detections(res.height, res.width, res.classes, res.scores, res.ids, rles=res.get_rles())
     return out, np.array(times)
@@ -282,17 +283,18 @@ def run_class(cls_name, gt, dets, cfgs, with_oracle=True):
         row = score(gt, res, cls_name)
         row["feat ms"] = 1e3 * float(times[:, 0].mean())
         row["assoc ms"] = 1e3 * float(times[:, 1].mean())
+        row["out ms"] = 1e3 * float(times[:, 2].mean())
         rows[name] = row
     if with_oracle:
         res = {s: oracle(dets[s], cls) for s in gt}
         row = score(gt, res, cls_name)
-        row["feat ms"] = row["assoc ms"] = float("nan")
+        row["feat ms"] = row["assoc ms"] = row["out ms"] = float("nan")
         rows["oracle"] = row
     return rows
 
 
 def table(rows: dict, title: str) -> str:
-    cols = list(METRICS) + ["feat ms", "assoc ms"]
+    cols = list(METRICS) + ["feat ms", "assoc ms", "out ms"]
     lines = [title, f"{'method':<14}" + "".join(f"{c:>10}" for c in cols)]
     for name, r in rows.items():
         cells = []
@@ -343,16 +345,18 @@ def dense_timing(root: Path, names=("0011", "0012", "0014", "0015"), start=100, 
         d.boxes
         fr.append(d)
     out = {"objects_per_frame": float(np.mean([len(d) for d in fr])), "sequences": list(names),
-           "frames": f"{start}-{start + frames - 1}", "features_ms": {}, "associate_ms": {}}
+           "frames": f"{start}-{start + frames - 1}", "features_ms": {}, "associate_ms": {}, "output_ms": {}}
     for name, cfg in methods().items():
-        best = np.full((len(fr), 2), np.inf)
+        best = np.full((len(fr), 3), np.inf)
         for _ in range(repeats):
             tr = Tracker(cfg)
             for k, d in enumerate(fr):
                 tr.update(d, frame=k)
-                best[k] = np.minimum(best[k], (tr.last_timing["features"], tr.last_timing["associate"]))
+                lt = tr.last_timing
+                best[k] = np.minimum(best[k], (lt["features"], lt["associate"], lt["output"]))
         out["features_ms"][name] = 1e3 * float(best[:, 0].mean())
         out["associate_ms"][name] = 1e3 * float(best[:, 1].mean())
+        out["output_ms"][name] = 1e3 * float(best[:, 2].mean())
     return out
 
 
@@ -370,6 +374,7 @@ def parser():
     p.add_argument("--gap-max", type=int, default=10)
     p.add_argument("--jitter", type=float, default=1.0, help="sigma of the mask shift in px (clipped to 3)")
     p.add_argument("--fp-rate", type=float, default=0.05, help="false positives per true mask per frame")
+    p.add_argument("--timing-only", action="store_true", help="only the dense timing run (writes association_timing.json)")
     p.add_argument("--json", default=None, help="write results here (default: benchmarks/results/association.json)")
     return p
 
@@ -397,7 +402,7 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     out = {"args": vars(a), "tune_sequences": TUNE, "classes": {}}
-    for cls_name in a.classes:
+    for cls_name in [] if a.timing_only else a.classes:
         t0 = time.perf_counter()
         gt, dets = prepare(a, cls_name)
         nmask = sum(len(d) for s in gt.values() for d in s.frames.values())
@@ -418,15 +423,17 @@ def main(argv=None) -> int:
                                     "decode_ms_per_frame": dec, "rows": rows,
                                     "default_over_oracle_hota": hr, "default_over_baseline_ids": ir}
         sys.stdout.flush()
-    if "car" in a.classes:
+    if "car" in a.classes or a.timing_only:
         dt = dense_timing(Path(a.root))
         out["dense_timing"] = dt
         print(f"dense timing: {dt['objects_per_frame']:.1f} real car masks/frame (car {'+'.join(dt['sequences'])} "
               f"overlaid, frames {dt['frames']}, decoded beforehand, min of 5 runs per frame), ms/frame:")
-        print(f"{'method':<14}{'features':>10}{'associate':>10}")
+        print(f"{'method':<14}{'features':>10}{'associate':>10}{'output':>10}{'assoc+out':>10}")
         for k in dt["associate_ms"]:
-            print(f"{k:<14}{dt['features_ms'][k]:>10.3f}{dt['associate_ms'][k]:>10.3f}")
-    path = Path(a.json) if a.json else REPO / "benchmarks" / "results" / "association.json"
+            print(f"{k:<14}{dt['features_ms'][k]:>10.3f}{dt['associate_ms'][k]:>10.3f}{dt['output_ms'][k]:>10.3f}"
+                  f"{dt['associate_ms'][k] + dt['output_ms'][k]:>10.3f}")
+    default_json = "association_timing.json" if a.timing_only else "association.json"
+    path = Path(a.json) if a.json else REPO / "benchmarks" / "results" / default_json
     out["load_average"] = os.getloadavg()
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2, default=float))

@@ -40,8 +40,8 @@ class Tracker:
     """Online tracker. `update()` returns the tracks reported this frame as Detections with
     ids set and disjoint masks; `reset()` starts a new sequence. After each update,
     `last_timing` holds its seconds split into `features` (mask crops, areas, centres of
-    mass: touches every mask pixel) and `associate` (prediction, gate, IoU, Hungarian,
-    lifecycle, output)."""
+    mass: touches every mask pixel), `associate` (prediction, gate, IoU, Hungarian,
+    lifecycle) and `output` (the reported masks made disjoint, higher score wins)."""
 
     def __init__(self, config: TrackerConfig | None = None):
         self.config = config or TrackerConfig()
@@ -126,13 +126,14 @@ class Tracker:
             if t - tr.last_frame < life:
                 alive.append(tr)
         self.tracks = alive
+        t_assoc = time.perf_counter()
         out_idx = np.flatnonzero(ids >= 0)
         out = self._subset(dets, out_idx)
         out.ids = ids[out_idx]
         if len(out) > 1:
             out = self._disjoint(out, out_idx, sel, crops, boxes)
         t_end = time.perf_counter()
-        self.last_timing = {"features": t_feat - t_start, "associate": t_end - t_feat}
+        self.last_timing = {"features": t_feat - t_start, "associate": t_assoc - t_feat, "output": t_end - t_assoc}
         return out
 
     @staticmethod
