@@ -445,8 +445,8 @@ def _accept_sample(src, sel, regions, good, n_fg, n_env, generator):
     every pixel of the region is exactly equally likely. The first n candidates whose mask
     value is the wanted one (1 in the tight box, 0 in the grown box) are kept, in rounds
     until every row has its n. Rows whose acceptance rate is below 1/32 (or with a region
-    side beyond the 15 / 16 bits) are drawn from their exact pixel list; rows with no such
-    pixel get their region's first pixel (their features are zeroed)."""
+    side over 2^15 pixels) are drawn from their exact pixel list; rows with no such pixel
+    get their region's first pixel (their features are zeroed)."""
     dev = src.device
     m_all, H, W = src.shape
     k = len(sel)
