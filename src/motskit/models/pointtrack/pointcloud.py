@@ -322,10 +322,9 @@ def build_point_clouds(
     n = pix.shape[1]
     feat = torch.empty((k, 8, n), dtype=torch.float32, device=dev)
     ip = ip.to(torch.int32) if H * W * 3 < 2 ** 31 else pix
-    ar3 = torch.arange(3, dtype=ip.dtype, device=dev)  # single-byte gathers beat 3-byte rows
-    col = image.reshape(-1).index_select(0, (ip * torch.tensor(3, dtype=ip.dtype, device=dev)).unsqueeze(1)
-                                         .add(ar3[None, :, None]).view(-1))
-    torch.div(col.view(k, 3, n), 255.0, out=feat[:, :3])
+    flat_img, ipv = image.reshape(-1), ip.view(-1)  # one gather per channel beats 3-byte rows
+    col = torch.stack([flat_img[c::3].index_select(0, ipv) for c in range(3)]).view(3, k, n)
+    torch.div(col.transpose(0, 1), 255.0, out=feat[:, :3])
     # offsets to the centre of mass (pixel positions are exact in float32 below 2^24 = 16.7 M
     # pixels; larger images take float64)
     ft = torch.float32 if H * W < 2 ** 24 else torch.float64
