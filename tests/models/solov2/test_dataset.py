@@ -142,3 +142,34 @@ def test_keep_ratio_resize_and_collate():
     assert b["masks"][0].shape == (1, 64, 128) and int(b["masks"][0].sum()) == 60 * 120
     assert int(b["images"][1, :, 40:].sum()) == 0 and int(b["images"][1, :, :, 33:].sum()) == 0
     assert b["masks"][1].shape == (0, 64, 128)
+
+
+def test_random_crop_keeps_masks_aligned_and_drops_cut_objects():
+    # pixel value = column index, so a crop's offset is read off the image; object 1 lies in
+    # the right third and vanishes from crops that miss it
+    torch.manual_seed(0)
+    h, w = 40, 120
+    img = torch.arange(w, dtype=torch.uint8).expand(3, h, w).clone()
+    masks = np.zeros((2, h, w), bool); masks[0, 5:35, 10:100] = True; masks[1, 10:20, 104:116] = True
+    sample = {"image": tv_tensors.Image(img), "masks": tv_tensors.Mask(torch.from_numpy(masks)),
+              "labels": torch.tensor([0, 1]), "meta": {}}
+    tf = train_transform(AugmentConfig(short_sizes=(40,), max_long=200, flip_prob=0.0, brightness=0.0,
+                                       contrast=0.0, saturation=0.0, hue=0.0, crop=(32, 60)))
+    kept1 = 0
+    for _ in range(20):
+        out = tf(sample)
+        im, m = out["image"], out["masks"].bool()
+        assert tuple(im.shape[1:]) == (32, 60) and m.shape[1:] == (32, 60)
+        x0 = int(im[0, 0, 0])
+        assert torch.equal(im[0, 0], torch.arange(x0, x0 + 60, dtype=torch.uint8))
+        cols = im[0, 0][m[0].any(0)].long()
+        assert int(cols.min()) == max(10, x0) and int(cols.max()) == min(99, x0 + 59)
+        assert out["labels"].tolist() == ([0, 1] if x0 + 59 >= 104 else [0])
+        if len(m) == 2:
+            kept1 += 1
+            assert set(im[0, 0][m[1].any(0)].tolist()) == set(range(max(104, x0), min(116, x0 + 60)))
+    assert 0 < kept1 < 20
+    # a frame smaller than the crop is zero-padded
+    small = train_transform(AugmentConfig(short_sizes=(20,), max_long=200, flip_prob=0.0, brightness=0.0,
+                                          contrast=0.0, saturation=0.0, hue=0.0, crop=(32, 60)))(sample)
+    assert tuple(small["image"].shape[1:]) == (32, 60) and int(small["image"][:, 20:].sum()) == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -205,3 +206,30 @@ def test_predict_real_kitti_frames(real_data):
     dets = m.predict(frames)
     assert [(d.height, d.width) for d in dets] == [(375, 1242), (370, 1224)]
     assert all(d.get_bitmaps().shape[1:] == (d.height, d.width) for d in dets)
+
+
+def test_test_grids_used_in_eval_mode_only():
+    # the head's weights do not depend on S: a model trained with `grids` and tested with
+    # `test_grids` equals, in eval mode, a model built with grids=test_grids and the same weights
+    small = (20, 18, 12, 8, 6)
+    a = _hot_model()
+    a_cfg = dataclasses.replace(a.config, test_grids=small)
+    a2 = SOLOv2(a_cfg)
+    a2.load_state_dict(a.state_dict())
+    b = SOLOv2(dataclasses.replace(a.config, grids=small))
+    b.load_state_dict(a.state_dict())
+    a2.eval(); b.eval()
+    x = torch.randn(1, 3, 64, 128)
+    with torch.no_grad():
+        oa, ob = a2(x), b(x)
+        assert [c.shape[-1] for c in oa.cate_preds] == list(small)
+        for u, v in zip([*oa.cate_preds, *oa.kernel_preds, oa.mask_feats], [*ob.cate_preds, *ob.kernel_preds, ob.mask_feats]):
+            assert torch.equal(u, v)
+        a2.train()
+        assert [c.shape[-1] for c in a2(x).cate_preds] == [40, 36, 24, 16, 12]
+    img = np.random.default_rng(1).integers(0, 256, (50, 100, 3), dtype=np.uint8)
+    da, db = a2.predict(img)[0], b.predict(img)[0]
+    assert len(da) > 0 and len(da) == len(db)
+    assert np.array_equal(da.get_bitmaps(), db.get_bitmaps()) and np.allclose(da.scores, db.scores)
+    with pytest.raises(ValueError, match="test_grids needs 5 levels"):
+        dataclasses.replace(a.config, test_grids=(10, 10))

@@ -153,3 +153,31 @@ def test_resume_accepts_a_state_written_before_the_optimiser_options(toy_kitti, 
     assert train(tiny_cfg(), root, tmp_path / "r", resume=True, progress=False)["iterations"] == 4
     with pytest.raises(ValueError, match="another training config"):  # a non-default value is still a change
         train(tiny_cfg(optimizer="adamw"), root, tmp_path / "r", resume=True, progress=False)
+
+
+def test_augment_final_takes_over_after_its_fraction_of_the_run(toy_kitti, tmp_path, monkeypatch, capsys):
+    import motskit.models.solov2.train as T
+    from motskit.config import from_dict
+
+    torch.set_num_threads(1)
+    root = toy_kitti(seqs={"0000": 2, "0001": 2}, splits={"train": ["0000"], "val": ["0001"]})
+    shapes = []
+
+    class Recording(T.CollateWithTargets):
+        def __call__(self, samples):
+            b = super().__call__(samples)
+            shapes.append(tuple(b["images"].shape[-2:]))
+            return b
+
+    monkeypatch.setattr(T, "CollateWithTargets", Recording)
+    # a recipe as YAML gives it: augment_final as a dict; 4 epochs of 2 iterations, the
+    # epochs starting at 0, 1/4, 1/2 and 3/4 of the run -> the last two use the 32x64 crops
+    cfg = from_dict(T.TrainSegConfig, {
+        "model_preset": "tiny", "model": {"test_scale": [96, 64]},
+        "augment": {"short_sizes": [64], "max_long": 96}, "batch_size": 1, "epochs": 4, "warmup_iters": 1,
+        "augment_final": {"short_sizes": [96], "max_long": 144, "crop": [32, 64]}, "augment_final_from": 0.5})
+    assert isinstance(cfg.augment_final, AugmentConfig) and cfg.augment_final.crop == (32, 64)
+    res = train(cfg, root, tmp_path / "o", progress=False)
+    assert res["iterations"] == 8
+    assert shapes == [(64, 96)] * 4 + [(32, 64)] * 4
+    assert "epoch 3 (iteration 4) on: augment_final" in capsys.readouterr().out

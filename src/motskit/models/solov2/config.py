@@ -27,7 +27,9 @@ class SOLOv2Config:
     label_map, label k is class `class_names[k]` ("car" -> 1, "pedestrian" -> 2).
     test_scale is (max long side, max short side) of the keep-ratio test resize: light
     (768, 448) turns a 1242x375 KITTI frame into 768x232 (padded to 768x256), standard
-    (1333, 800) into 1333x402.
+    (1333, 800) into 1333x402. test_grids: the S of each level at inference, for a model
+    trained on crops and tested on whole frames (scale the grids with the input so a cell
+    covers as many pixels as in training).
     """
 
     # backbone + neck
@@ -56,6 +58,7 @@ class SOLOv2Config:
     label_map: dict[int, int] | None = None
     # test
     test_scale: tuple[int, int] = (768, 448)
+    test_grids: tuple[int, ...] | None = None  # grids at inference (None: `grids`); no weight depends on S
     nms_pre: int = 500
     score_thr: float = 0.1
     mask_thr: float = 0.5
@@ -73,6 +76,10 @@ class SOLOv2Config:
         if not (len(self.strides) == len(self.scale_ranges) == n == 5):
             raise ValueError(f"grids/strides/scale_ranges need 5 levels, got "
                              f"{len(self.grids)}/{len(self.strides)}/{len(self.scale_ranges)}")
+        if self.test_grids is not None:
+            self.test_grids = tuple(int(g) for g in self.test_grids)
+            if len(self.test_grids) != n:
+                raise ValueError(f"test_grids needs {n} levels, got {len(self.test_grids)}")
         if self.kernel not in ("gaussian", "linear"):
             raise ValueError(f"kernel must be 'gaussian' or 'linear', got {self.kernel!r}")
         if self.input_format not in ("RGB", "BGR"):

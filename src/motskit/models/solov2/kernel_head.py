@@ -19,9 +19,10 @@ from motskit.models.solov2.layers import ConvGN, add_coords
 class KernelCateHead(nn.Module):
     def __init__(self, in_channels: int = 256, num_classes: int = 2, grids=(40, 36, 24, 16, 12),
                  tower_convs: int = 2, tower_width: int = 256, kernel_channels: int = 128,
-                 gn_groups: int = 32, cate_prior: float = 0.01):
+                 gn_groups: int = 32, cate_prior: float = 0.01, test_grids=None):
         super().__init__()
         self.grids = tuple(grids)
+        self.test_grids = tuple(test_grids) if test_grids is not None else self.grids
         self.kernel_convs = nn.ModuleList(
             ConvGN(in_channels + 2 if i == 0 else tower_width, tower_width, 3, gn_groups)
             for i in range(tower_convs))
@@ -53,9 +54,10 @@ class KernelCateHead(nn.Module):
         return self.cate_pred(c), self.kernel_pred(k)
 
     def forward(self, feats: list[torch.Tensor]) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """feats: P2..P6. Returns (cate logits [B,C,S,S] per level, kernels [B,E,S,S] per level)."""
+        """feats: P2..P6. Returns (cate logits [B,C,S,S] per level, kernels [B,E,S,S] per level);
+        S from `grids` in training mode, from `test_grids` in eval mode."""
         cates, kernels = [], []
-        for x, s in zip(self.level_inputs(feats), self.grids):
+        for x, s in zip(self.level_inputs(feats), self.grids if self.training else self.test_grids):
             c, k = self.forward_level(x, s)
             cates.append(c)
             kernels.append(k)

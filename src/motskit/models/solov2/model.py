@@ -90,7 +90,8 @@ class SOLOv2(nn.Module):
                                        cfg.norm_eval, cfg.pretrained_backbone, cfg.stride_in_1x1)
         self.neck = FPN(self.backbone.out_channels, cfg.fpn_channels, num_outs=5)
         self.head = KernelCateHead(cfg.fpn_channels, cfg.num_classes, cfg.grids, cfg.tower_convs,
-                                   cfg.tower_width, cfg.kernel_channels, cfg.gn_groups, cfg.cate_prior)
+                                   cfg.tower_width, cfg.kernel_channels, cfg.gn_groups, cfg.cate_prior,
+                                   cfg.test_grids)
         self.mask_feat = MaskFeatureBranch(cfg.fpn_channels, cfg.mask_feat_width, cfg.kernel_channels,
                                            4, cfg.gn_groups)
 

@@ -57,7 +57,7 @@ def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tenso
     scores = torch.cat([h.permute(1, 2, 0).reshape(-1, num_classes) for h in heat])      # (P, C)
     kernels = torch.cat([k.permute(1, 2, 0).reshape(-1, e) for k in kernel_preds])       # (P, E)
     strides = torch.cat([torch.full((s * s,), float(st), device=dev)
-                         for s, st in zip(cfg.grids, cfg.strides)])
+                         for s, st in zip((c.shape[-1] for c in cate_preds), cfg.strides)])
     lut = torch.zeros(num_classes, dtype=torch.long, device=dev)
     for k, v in head_map.items():
         lut[k] = v

@@ -49,6 +49,11 @@ class TrainSegConfig:
     model_preset: str = "r34_light"
     model: dict = field(default_factory=dict)       # SOLOv2Config overrides on the preset
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+    # optional second augmentation (e.g. crops at the test scale) for the epochs that start
+    # after `augment_final_from` of the run (fraction of max_minutes with schedule_clock
+    # 'time', else of the planned iterations)
+    augment_final: AugmentConfig | None = None
+    augment_final_from: float = 0.5
     loss: LossConfig = field(default_factory=LossConfig)
     # data
     train_split: str | None = "train"   # seqmap name in the data root; None = all sequences
@@ -79,6 +84,10 @@ class TrainSegConfig:
     max_iters: int | None = None         # stop early (smoke tests)
     max_minutes: float | None = None     # wall-clock budget: stop (and save) after the step that passes it
     num_threads: int | None = None       # torch CPU threads (None: leave as is)
+
+    def __post_init__(self):
+        if isinstance(self.augment_final, dict):
+            self.augment_final = from_dict(AugmentConfig, self.augment_final, "augment_final")
 
 
 def model_config(cfg: TrainSegConfig) -> SOLOv2Config:
@@ -119,6 +128,15 @@ def lr_factor(it: int, iters_per_epoch: int, cfg: TrainSegConfig, progress: floa
     if it < cfg.warmup_iters:
         f *= cfg.warmup_ratio + (1 - cfg.warmup_ratio) * it / cfg.warmup_iters
     return f
+
+
+def run_progress(it: int, iters_per_epoch: int, cfg: TrainSegConfig, elapsed_s: float) -> float:
+    """Fraction of the run done: of max_minutes with a time-clocked cosine, else of the
+    planned iterations (and of max_minutes when that ends the run first)."""
+    if cfg.lr_schedule == "cosine" and cfg.schedule_clock == "time":
+        return elapsed_s / (60 * cfg.max_minutes)
+    p = it / total_iters(iters_per_epoch, cfg)
+    return max(p, elapsed_s / (60 * cfg.max_minutes)) if cfg.max_minutes else p
 
 
 def normalise(images: torch.Tensor, sizes, mcfg: SOLOv2Config) -> torch.Tensor:
@@ -277,7 +295,13 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
     last: dict = {}
     stop = False
     done = start_epoch
+    final_tf = train_transform(cfg.augment_final) if cfg.augment_final is not None else None
     for epoch in range(start_epoch, cfg.epochs):
+        if final_tf is not None and dataset.transform is not final_tf and \
+                run_progress(it, iters_per_epoch, cfg, time.time() - t_sched) >= cfg.augment_final_from:
+            dataset.transform = final_tf
+            if rank == 0:
+                print(f"epoch {epoch + 1} (iteration {it}) on: augment_final", flush=True)
         if sampler is not None:
             sampler.set_epoch(epoch)
             s = sampler
@@ -385,5 +409,5 @@ def _log(path, fields, epoch, it, opt, acc, t0, rank, bar) -> dict:
     return row
 
 
-__all__ = ["TrainSegConfig", "train", "model_config", "lr_factor", "total_iters", "check_schedule", "normalise", "inference_checkpoint",
+__all__ = ["TrainSegConfig", "train", "model_config", "lr_factor", "run_progress", "total_iters", "check_schedule", "normalise", "inference_checkpoint",
            "build_dataset", "dataclasses"]

@@ -51,7 +51,7 @@ class DropEmpty(v2.Transform):
 
     def forward(self, sample):
         m = sample["masks"]
-        keep = m.flatten(1).any(1) if len(m) else torch.zeros(0, dtype=torch.bool)
+        keep = m.flatten(1).any(1).bool() if len(m) else torch.zeros(0, dtype=torch.bool)
         if bool(keep.all()):
             return sample
         out = dict(sample)
@@ -62,7 +62,8 @@ class DropEmpty(v2.Transform):
 
 @dataclass
 class AugmentConfig:
-    """Augmentation: multi-scale keep-ratio resize, horizontal flip, photometric jitter."""
+    """Augmentation: multi-scale keep-ratio resize, optional random crop (train at a larger
+    scale for the same cost per step), horizontal flip, photometric jitter."""
 
     short_sizes: tuple[int, ...] = (352, 384, 416, 448, 480, 512)
     max_long: int = 768
@@ -71,10 +72,19 @@ class AugmentConfig:
     contrast: float = 0.2
     saturation: float = 0.2
     hue: float = 0.02
+    crop: tuple[int, int] | None = None  # (h, w) random crop after the resize (zero-padded if smaller)
+
+    def __post_init__(self):
+        if self.crop is not None:
+            self.crop = tuple(int(v) for v in self.crop)
+            if len(self.crop) != 2 or min(self.crop) < 1:
+                raise ValueError(f"augment.crop must be (h, w), got {self.crop}")
 
 
 def train_transform(cfg: AugmentConfig) -> v2.Compose:
     ops = [KeepRatioResize(cfg.short_sizes, cfg.max_long)]
+    if cfg.crop is not None:
+        ops.append(v2.RandomCrop(list(cfg.crop), pad_if_needed=True))
     if cfg.flip_prob > 0:
         ops.append(v2.RandomHorizontalFlip(cfg.flip_prob))
     if max(cfg.brightness, cfg.contrast, cfg.saturation, cfg.hue) > 0:
