@@ -181,3 +181,14 @@ def test_augment_final_takes_over_after_its_fraction_of_the_run(toy_kitti, tmp_p
     assert res["iterations"] == 8
     assert shapes == [(64, 96)] * 4 + [(32, 64)] * 4
     assert "epoch 3 (iteration 4) on: augment_final" in capsys.readouterr().out
+
+
+def test_run_progress_follows_the_schedule_clock():
+    from motskit.models.solov2.train import run_progress
+
+    timed = TrainSegConfig(lr_schedule="cosine", schedule_clock="time", max_minutes=10.0, epochs=4)
+    assert run_progress(0, 100, timed, 150.0) == pytest.approx(0.25)   # 2.5 of 10 minutes
+    iters = TrainSegConfig(epochs=4)
+    assert run_progress(300, 100, iters, 1e6) == pytest.approx(0.75)   # no time budget
+    capped = TrainSegConfig(epochs=4, max_minutes=10.0)
+    assert run_progress(100, 100, capped, 300.0) == pytest.approx(0.5)  # time ends the run first
