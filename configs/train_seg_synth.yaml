@@ -2,62 +2,80 @@
 # src/motskit/weights/solov2_tiny_synth.pt.
 #
 # Data (960x288 frames, 48 sequences x 30 frames; the last 6 sequences are val.seqmap and
-# never seen in training; the network runs at 640x192, see augment / test_scale):
+# never seen in training):
 #   motskit synth --out synth960 --sequences 48 --frames 30 --size 960x288 --seed 0 --val-fraction 0.125
 # Train (2 torch threads + 1 loader worker, on the otherwise idle 2-core CPU):
 #   nice -n 5 motskit train seg --data synth960 --config configs/train_seg_synth.yaml --out runs/seg_synth
-# Evaluate on the held-out sequences:
+# Evaluate on the held-out sequences (and on a second generator seed):
 #   motskit eval-seg --weights src/motskit/weights/solov2_tiny_synth.pt --data synth960 --split val
+#   motskit synth --out synth960_seed1 --sequences 8 --frames 30 --size 960x288 --seed 1
+#   motskit eval-seg --weights src/motskit/weights/solov2_tiny_synth.pt --data synth960_seed1 --split all
 #
-# Result of the committed checkpoint (measured 2026-12-12, this recipe as written, 2-core CPU
-# otherwise idle, load ~2.4 = this run's 2 threads + loader): 4245 iterations (7 epochs) in
-# 1741 s of training, 1748 s = 29.1 min wall clock for the whole command; final loss 0.815
-# (focal 0.142, dice 0.225). `motskit eval-seg --split val` (180 frames, 2005 GT masks):
-#   AP50 0.408 (car 0.566, pedestrian 0.251), AP 0.186, AP75 0.166 -- short of the 0.7 target.
-# Other held-out sets (same checkpoint; old = the previous SGD checkpoint, 4860 iterations):
-#   synth960 val                            new AP50 0.408  old 0.389  (AP75 0.166 vs 0.027;
-#                                           pedestrian AP50 new 0.251, old 0.340)
-#   seed-1 set, all 8 sequences (240 fr.)   new AP50 0.440  old 0.374
-#     motskit synth --out synth960_seed1 --sequences 8 --frames 30 --size 960x288 --seed 1
-#     motskit eval-seg --weights ... --data synth960_seed1 --split all
-#   synth640 val (the old recipe's data)    new AP50 0.456  old 0.329
-# Recall at IoU 0.5 on every 3rd synth960 val frame (667 GT; size = sqrt(box area) in the
-# 960x288 frame, the network sees 2/3 of it): all 0.549 (car 0.618, pedestrian 0.304);
-# <12 px 0.00, 12-20 0.09, 20-32 0.40, 32-64 0.76, >64 0.81.
+# Result of the committed checkpoint (measured 2026-12-12, this recipe as written, run
+# 19:35-20:04 UTC on the 2-core CPU with the other jobs quiet, load 2.0-2.3 = this run's 2
+# threads + loader): 4498 iterations (8 epochs; crops from iteration 2520, epoch 5) in 1740 s
+# of training, 1745 s = 29.1 min wall clock for the whole command; final loss 0.766 (focal
+# 0.138, dice 0.209). `motskit eval-seg --split val` (180 frames, 2005 GT masks):
+#   AP50 0.525 (car 0.606, pedestrian 0.443), AP 0.229, AP75 0.181 -- short of the 0.7 target.
+#   seed-1 set, all 8 sequences (240 frames, 2733 GT): AP50 0.521 (car 0.706, pedestrian
+#   0.337), AP 0.243, AP75 0.214.
+# Previous checkpoint (whole frames only, tested at 640x192, 4245 iterations): val AP50 0.408
+# (car 0.566, pedestrian 0.251), seed-1 0.440; the same weights tested at 800x240 (eval-seg
+# --test-size 800x240): val 0.449, seed-1 0.464.
+# Recall at IoU 0.5, any score, every 3rd val frame (667 GT; size = sqrt(box area) in the
+# 960x288 frame; a scratch script: best same-class IoU per GT): all 0.708 (car 0.715,
+# pedestrian 0.682; previous 0.549, 0.618, 0.304); <12 px 0.07, 12-20 0.59, 20-32 0.66,
+# 32-64 0.80, >64 0.82 (previous 0.00, 0.09, 0.40, 0.76, 0.81). The gap to 0.7 AP50 is now
+# as much precision (score ranking, 17k detections on 180 frames) as recall.
 #
-# Short diagnostics (6 min each unless noted, 1 torch thread + loader, machine shared with
-# two other jobs, load 2-6; AP50 on every 3rd frame of the val split named):
-#   SGD 0.01, cosine, w16, synth640 data        700 it (6.4 min)  0.121 (synth640 val)
-#   AdamW 1e-3, cosine, w16, synth640 data      700 it (8.2 min)  0.167 (synth640 val)
-#   on synth960 data / val from here:
-#   AdamW 1e-3, net 640x192, w16                572 it            0.139
-#   AdamW 1e-3, net 960x288, w16                340 it            0.095  (fewer steps lose)
-#   AdamW 3e-3, w16                             637 it            0.180
-#   AdamW 6e-3, w16                             543 it            0.135
-#   AdamW 3e-3, w32                             670 it            0.201
-#   AdamW 3e-3, w32, sigma 0.3                  705 it            0.252  <- this recipe
-#   AdamW 3e-3, w32, sigma 0.5                  615 it            0.194
-#   AdamW 2e-3, w32, sigma 0.3                  611 it            0.216
-# Ceilings at the network input (synth640 val, 60 frames): 0.90 of GT objects own a positive
-# cell and 0.84 survive the stride-4 mask features at IoU 0.5 (0.80 both); a 960x288 network
-# on synth960 val would have 0.997 and 0.955 (not measured for this 640x192 one). The model is far below either: it is under-trained, and the
-# short runs above favour more steps over resolution or width.
+# Diagnostics of this session (1 torch thread + loader, nice 10, CPU shared with two other
+# jobs, load 0.8-3.0; AP50 on every 3rd synth960 val frame; "gN" = test grids x N; from
+# scratch = this recipe's first phase unless noted, cosine over the iterations):
+#   from scratch, 500 it:  whole frames          640x192 0.132, 800x240 0.163   (0.55 s/it)
+#                          crops only            960x288 g1.5 0.126, g1 0.107   (0.51 s/it)
+#   from scratch, 900 it:  whole frames          640x192 0.251, 800x240 0.244   (0.53 s/it)
+#                          crops only            960x288 g1.5 0.205             (0.51 s/it)
+#                          630 whole + 270 crop  960x288 g1.5 0.204, 640 0.200  (0.47 s/it)
+#   previous checkpoint + 300 it (lr 1e-3 -> 0, cosine):
+#                          whole frames          640 0.405, 800x240 0.468, 960 g1.5 0.327
+#                          crops (scale ~1)      960 g1.5 0.509, g1.25 0.475, g1 0.453;
+#                                                880x264 g1.375 0.499, 800x240 g1.25 0.497
+#                          crops, scale 0.67-1.1 960 g1.5 0.457, 800x240 g1.25 0.459
+#   previous checkpoint + 600 it, crops          960 g1.5 0.480
+#   previous checkpoint as it is                 640 0.403, 800x240 0.456, 960 g1 0.295
+# So: crops at the test scale help a trained model (+0.01..0.04 over its best whole-frame
+# test size, run-to-run noise ~0.03) but not an early one; hence whole frames first, crops
+# last. Untested: the switch point (0.5 was chosen, not measured).
+# Profile of one step (1 thread, batch 2 at 704x224, bf16): forward 131 ms, loss 25 ms,
+# backward 329 ms, optimizer 27 ms; fp32 873 ms total vs bf16 512 ms; channels_last 594 ms
+# (slower backward); the loader needs 50-115 ms of CPU per batch in its own process (it
+# keeps up). In bf16, dtype copies are 13% of the step and bilinear up/down-sampling 15%.
 #
-# History: the previous checkpoint (SGD lr 0.01, w16, sigma 0.2, 640x192 data of the
-# generator's first version, 4860 iterations in 27.4 min) gave AP50 0.365 on its own val set.
-#
-# Model: the `tiny` preset (R18, 64-channel FPN/heads) with a 32-channel first ResNet stage
-# instead of 16, random init (no ImageNet weights offline). Scale ranges halved because the
-# network's short side is 192 instead of 448.
+# History (AP50 on each recipe's own val split): SGD 0.01, w16, 640x192 data: 0.365; AdamW
+# 3e-3, w32, sigma 0.3, whole frames at 640x192 on synth960: 0.408 (6-minute runs then:
+# AdamW > SGD, lr 3e-3 > 2e-3 / 6e-3, width 32 > 16, sigma 0.3 > 0.2 / 0.5, net 640x192 >
+# 960x288 at equal time).
+# Recipe (two phases, one cosine schedule over the 29-minute wall-clock budget):
+# - until 50% of the budget (the switch happens at the next epoch start): whole frames
+#   resized to a short side of 160-224 (the network sees ~640x192, 2/3 of the frame);
+# - from there on (augment_final): random 640x192 crops of the frame resized to a short side
+#   of 256-320 (scale 0.89-1.11), the same pixels per step, objects 1.5x larger;
+# - test on the whole 960x288 frame (scale 1, as in the crop phase) with the grids scaled by
+#   1.5 (test_grids), so a grid cell covers as many pixels as in the crop phase (SOLO's grid
+#   and CoordConv are relative to the input: without the scaled grids the same model loses
+#   0.05 AP50, see below).
+# Model: the `tiny` preset (R18, 64-channel FPN/heads) with a 32-channel first ResNet stage,
+# random init (no ImageNet weights offline), sigma 0.3 (spec 0.2: more positive cells per
+# object), scale ranges halved (short side 192 instead of 448).
 # Optimiser: AdamW lr 0.003 (wd 1e-4), 100-iteration linear warmup, cosine decay to 0 over
-# the wall-clock budget (schedule_clock: time, so the decay ends when max_minutes does,
-# whatever the machine's speed), gradient clipping at 35. bfloat16 autocast on the CPU.
+# the wall-clock budget (schedule_clock: time), gradient clipping at 35, bfloat16 autocast.
 model_preset: tiny
 model:
   backbone_width: 32
-  sigma: 0.3           # centre region (spec 0.2): more positive cells per object, faster learning
+  sigma: 0.3
   scale_ranges: [[1, 28], [14, 56], [28, 112], [56, 224], [112, 448]]
-  test_scale: [640, 192]
+  test_scale: [960, 288]
+  test_grids: [60, 54, 36, 24, 18]   # grids x 1.5 at test (training: 40, 36, 24, 16, 12)
 augment:
   short_sizes: [160, 176, 192, 208, 224]
   max_long: 768
@@ -66,6 +84,16 @@ augment:
   contrast: 0.2
   saturation: 0.2
   hue: 0.0             # hue jitter is slow on the CPU (HSV round trip)
+augment_final:
+  short_sizes: [256, 272, 288, 304, 320]
+  max_long: 1100
+  crop: [192, 640]
+  flip_prob: 0.5
+  brightness: 0.2
+  contrast: 0.2
+  saturation: 0.2
+  hue: 0.0
+augment_final_from: 0.5
 train_split: train
 frame_stride: 1
 num_workers: 1         # data + targets in one worker process, overlapping the step

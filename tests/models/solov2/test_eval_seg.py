@@ -92,6 +92,14 @@ def test_bundled_synth_checkpoint():
     ck = torch.load(path, map_location="cpu", weights_only=True)
     assert ck["classes"] == ["car", "pedestrian"] and ck["motskit_version"] == motskit.__version__
     model = load_segmenter(path)
-    assert model.config.backbone == "resnet18" and tuple(model.config.test_scale) == (640, 192)
-    dets = model.predict(np.zeros((192, 640, 3), np.uint8))
-    assert len(dets) == 1 and (dets[0].height, dets[0].width) == (192, 640)
+    # the recipe's model config (configs/train_seg_synth.yaml): tested on whole 960x288
+    # frames with the grids scaled x1.5 (test_grids), trained on grids 40..12
+    from motskit.config import load, to_dict
+    from motskit.models.solov2.train import TrainSegConfig, model_config
+
+    recipe = Path(__file__).resolve().parents[3] / "configs" / "train_seg_synth.yaml"
+    assert to_dict(model.config) == to_dict(model_config(load(TrainSegConfig, recipe)))
+    assert model.config.test_scale == (960, 288) and model.config.test_grids == (60, 54, 36, 24, 18)
+    assert model.head.grids == (40, 36, 24, 16, 12) and model.head.test_grids == (60, 54, 36, 24, 18)
+    dets = model.predict(np.zeros((288, 960, 3), np.uint8))
+    assert len(dets) == 1 and (dets[0].height, dets[0].width) == (288, 960)
