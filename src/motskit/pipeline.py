@@ -36,7 +36,9 @@ class PipelineConfig:
     tracker: str = "default"
     device: str = "cpu"
     seed: int = 0
-    min_score: float = 0.3
+    # segmentations below this score are not tracked; 0.4 chosen for the bundled segmenter on its
+    # held-out synthetic val split (mean HOTA 40.6 / 41.9 / 39.8 at 0.3 / 0.4 / 0.5)
+    min_score: float = 0.4
 
 
 def bundled_weights(kind: str) -> Path:

@@ -12,7 +12,8 @@ def add_pipeline_args(p) -> None:
     p.add_argument("--tracker", default="default", help="tracker preset (default, paper, pointtrack) or YAML")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda:0")
     p.add_argument("--seed", type=int, default=0, help="seed of the point sampling")
-    p.add_argument("--min-score", type=float, default=0.3, help="segmentations below this score are not tracked")
+    p.add_argument("--min-score", type=float, default=PipelineConfig.min_score,
+                   help=f"segmentations below this score are not tracked (default {PipelineConfig.min_score})")
 
 
 def pipeline_config(args) -> PipelineConfig:
