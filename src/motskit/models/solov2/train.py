@@ -336,7 +336,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
             scaler.step(opt)
             scaler.update()
             if cfg.lr_schedule == "cosine" and cfg.schedule_clock == "time":
-                prog = torch.tensor((time.time() - t_sched) / (60 * cfg.max_minutes))
+                prog = torch.tensor(run_progress(it, iters_per_epoch, cfg, time.time() - t_sched))
                 if world > 1:  # every rank uses the same lr
                     dist.all_reduce(prog, op=dist.ReduceOp.MAX)
                 clock["progress"] = float(prog)
