@@ -348,15 +348,14 @@ def build_point_clouds(
         per = np.bincount(pk_np, minlength=k)
         ar = np.arange(int(per.max()))
         pad = np.where(ar < per[:, None], np.cumsum(per)[:, None] - per[:, None] + ar, npair)
-        pk, pj, pp, pd = (torch.from_numpy(a).to(dev) for a in (pk_np.astype(np.int64), pj_np.astype(np.int64),
-                                                               prio.astype(np.uint8)[:, None], pad.reshape(-1)))
-        if isinstance(src, _Bitmaps):  # positions in the flat mask stack
-            big = m_all * H * W >= 2 ** 31
-            q = ip[:, ecol].index_select(0, pk).to(torch.int64 if big else torch.int32).add_(
-                torch.from_numpy((pj_np * (H * W))[:, None].astype(np.int64 if big else np.int32)).to(dev))
-            hit = src.lookup_stack(q, pj_np, None).mul_(pp)
-        else:
-            hit = src.lookup(pj, ip[:, ecol].index_select(0, pk)).mul_(pp)
+        pk, pp, pd = (torch.from_numpy(a).to(dev) for a in (pk_np.astype(np.int64), prio.astype(np.uint8)[:, None],
+                                                           pad.reshape(-1)))
+        # the sampled environment pixels as positions in the flat mask stack of each pair's mask
+        big = m_all * H * W >= 2 ** 31
+        moff_pairs = (pj_np * (H * W)).astype(np.int64 if big else np.int32)
+        q = ip[:, ecol].index_select(0, pk).to(torch.int64 if big else torch.int32).add_(
+            torch.from_numpy(moff_pairs[:, None]).to(dev))
+        hit = src.lookup_stack(q, pj_np, moff_pairs).mul_(pp)
         hit = torch.cat([hit, hit.new_zeros(1, ne)]).index_select(0, pd).view(k, -1, ne)
         best = hit.amax(1).to(torch.int32)
     else:
