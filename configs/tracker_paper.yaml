@@ -19,6 +19,8 @@ car:
   velocity_momentum: 0.5
   max_predict_gap: 30
   birth_flow: 0
+  coast_flow: 0
+  coast_flow_velocity: 0.0
   keep_alive: 30
   birth_score: 0.0
   match_score: 0.0
@@ -48,6 +50,8 @@ pedestrian:
   velocity_momentum: 0.5
   max_predict_gap: 30
   birth_flow: 0
+  coast_flow: 0
+  coast_flow_velocity: 0.0
   keep_alive: 30
   birth_score: 0.0
   match_score: 0.0

@@ -144,6 +144,44 @@ def test_birth_flow_counts_only_tracks_seen_in_the_previous_frame():
     assert e.velocity == (2.0, 0.0)
 
 
+@pytest.mark.parametrize("pan,coast_flow,gain,same", [
+    (True, 3, 1.0, True),    # the camera's new motion persists: velocity takes the residual
+    (True, 3, 0.0, False),   # ... a position-only correction falls 6 px short (gate 5 px)
+    (True, 0, 1.0, False),   # off: D is predicted where its old velocity puts it, 12 px off
+    (True, 4, 1.0, False),   # only 3 matched tracks were seen in the previous frame
+    (False, 3, 0.0, True),   # a one-frame jolt: only the position moves
+    (False, 3, 1.0, False),  # ... carrying it into the velocity overshoots by 6 px
+])
+def test_coast_flow_moves_unmatched_tracks_with_the_camera(pan, coast_flow, gain, same):
+    # A, B, C (20x10: gate 0.5 size = 7.1 px) and D (10x10: gate 5 px) move +2 px/frame; in
+    # frame 2 everything moves +8 (6 px beyond every prediction) and D is not detected. In
+    # frame 3 everything moves +8 again (pan) or +2 (jolt). D's prediction for frame 3: with
+    # coast_flow, shifted by the matched tracks' median residual (6, 0) and, with gain 1, its
+    # velocity 2 + 6 = 8 px/frame
+    tr = Tracker(cfg(gate=True, gate_base=0.5, gate_new=0.5, gate_growth=0.0, motion=True, iou_motion=True,
+                     coast_flow=coast_flow, coast_flow_velocity=gain))
+    step3 = 8 if pan else 2
+    for t, (abc, d) in enumerate([(0, 0), (2, 2), (10, None), (10 + step3, 10 + step3)]):
+        objs = [(10 + abc, 5, 1, 1.0, 20, 10), (45 + abc, 5, 1, 1.0, 20, 10), (80 + abc, 5, 1, 1.0, 20, 10)]
+        if d is not None:
+            objs.append((10 + d, 30, 1))
+        out = tr.update(frame(objs), frame=t)
+    assert ids_of(out) == [1001, 1002, 1003, 1004 if same else 1005]
+
+
+def test_coast_flow_offset_keeps_earlier_predictions():
+    # the coast correction at frame t must not change what the track predicts for frame t itself
+    p = ClassParams(motion=True, iou_motion=True, velocity_momentum=0.5)
+    tr = Tracker(TrackerConfig(car=p, pedestrian=p))
+    tr.update(frame([(10, 20, 1)]), frame=0)
+    tr.update(frame([(14, 20, 1)]), frame=1)  # v = (4, 0), last seen at frame 1
+    (track,) = tr.tracks
+    track.coast(3, (6.0, -2.0), 1.0)  # unmatched at frame 3, camera moved (6, -2) beyond
+    np.testing.assert_allclose(track.velocity, [10.0, -2.0])
+    np.testing.assert_allclose(track.predict(3, p)[0], [14 + 2 * 4 + 6 + 4.5, 24.5 - 2])
+    np.testing.assert_allclose(track.predict(5, p)[0], [14 + 2 * 4 + 6 + 2 * 10 + 4.5, 24.5 - 2 - 4])
+
+
 # ---- mask IoU -------------------------------------------------------------------------
 
 

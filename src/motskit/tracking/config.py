@@ -73,6 +73,12 @@ class ClassParams:
     # tracks matched in this frame and seen in the previous one, if there are >= birth_flow of
     # them (0: off; the velocity stays unknown until the second hit and gate_new applies)
     birth_flow: int = 0
+    # coasting tracks follow the camera: when >= coast_flow tracks of the class seen in the
+    # previous frame are matched, the median error of their constant-velocity predictions (what
+    # the camera's own motion changed this frame) moves the prediction of every track left
+    # unmatched, and coast_flow_velocity times it is added to their velocity (0: off)
+    coast_flow: int = 0
+    coast_flow_velocity: float = 0.0
     # lifecycle
     keep_alive: int = 30  # unmatched tracks stay matchable this many frames
     birth_score: float = 0.0  # unmatched detections start a track if score >= this
@@ -142,10 +148,12 @@ _DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, gate=True, motion=True, iou_mo
 # velocity EMA, keep-alive 10 (the benchmark's occlusion gaps reach 10 frames), and a cost
 # limit (pairs are never forced: the Hungarian method on a square-ish matrix otherwise takes a
 # chain of poor valid pairs rather than leave one row unmatched). Tune-set HOTA 69.88 -> 74.27
-# (oracle 78.50).
+# (oracle 78.50). Then coast_flow 3: unmatched tracks are moved by the frame's median
+# prediction error of the tracks just matched (camera motion; position only: carrying it
+# into the velocity lost 0.4-0.7 HOTA on the tune set): tune HOTA 73.97 -> 74.09.
 _DEF_CAR = dict(_DEF_COMMON, iou_weight=0.74 / 1.0091, threshold=0.8166 / 1.0091 - 8.8102,
                 min_iou=0.05, gate_max_area_ratio=0.0, birth_flow=3, keep_alive=10, gate_growth=0.0,
-                velocity_momentum=0.3, centre_weight=0.0, cost_limit=0.05)
+                velocity_momentum=0.3, centre_weight=0.0, cost_limit=0.05, coast_flow=3)
 _DEF_PED = dict(_DEF_COMMON, iou_weight=0.54 / 1.3438, threshold=0.4799 / 1.3438 - 9.4471,
                 min_iou=0.0, gate_max_area_ratio=3.0)
 

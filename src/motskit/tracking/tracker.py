@@ -92,9 +92,11 @@ class Tracker:
             matched_d = set()
             born_v = None
             if len(di) and tracks:
-                pairs = self._associate(t, p, tracks, di, sel, crops, boxes, areas, centres, emb)
+                pairs, pred = self._associate(t, p, tracks, di, sel, crops, boxes, areas, centres, emb)
                 if p.birth_flow > 0:
                     born_v = self._flow(t, pairs, tracks, centres[di], p.birth_flow)
+                if p.coast_flow > 0:
+                    self._coast(t, p, pairs, tracks, centres[di], pred)
                 for a, b in pairs:
                     k = int(di[a])
                     tr = tracks[b]
@@ -166,6 +168,20 @@ class Tracker:
         return res if keep.all() else res.select(keep)
 
     @staticmethod
+    def _coast(t, p, pairs, tracks, det_centres, pred) -> None:
+        """coast_flow: the median error of the predictions of matched tracks seen in the previous
+        frame moves the predictions (and velocities) of the tracks left unmatched."""
+        fresh = [(a, b) for a, b in pairs if tracks[b].last_frame == t - 1 and tracks[b].velocity is not None]
+        if len(fresh) < p.coast_flow:
+            return
+        d = np.sort(det_centres[[a for a, _ in fresh]] - pred[[b for _, b in fresh]], axis=0)
+        r = (d[(len(d) - 1) // 2] + d[len(d) // 2]) / 2
+        matched = {b for _, b in pairs}
+        for b, tr in enumerate(tracks):
+            if b not in matched and tr.velocity is not None:
+                tr.coast(t, r, p.coast_flow_velocity)
+
+    @staticmethod
     def _flow(t, pairs, tracks, det_centres, min_tracks):
         """Median displacement (the image flow) of the matched tracks seen in the previous
         frame, when there are at least min_tracks of them; else None."""
@@ -192,7 +208,7 @@ class Tracker:
                            dtype=np.float64).reshape(m, 2)
             rate = np.fromiter((tr.scale_rate for tr in tracks), dtype=np.float64, count=m)
             g = np.minimum(gap, p.max_predict_gap)
-            d = vel * g[:, None]
+            d = vel * g[:, None] + np.array([tr.offset for tr in tracks], dtype=np.float64).reshape(m, 2)
             pc = tc + d
             psize = tsize * np.clip(rate ** g, 0.5, 2.0)
             if p.iou_motion:
@@ -239,7 +255,7 @@ class Tracker:
         valid &= sim > p.threshold
         if need is not None:
             valid &= (iou >= p.min_iou) | ~need
-        return A.solve(sim, valid, p.emb_cost_limit if dists is not None else p.cost_limit)
+        return A.solve(sim, valid, p.emb_cost_limit if dists is not None else p.cost_limit), pc
 
     @staticmethod
     def _subset(dets: Detections, idx: np.ndarray) -> Detections:
