@@ -4,7 +4,7 @@
 # Data (960x288 frames, 48 sequences x 30 frames; the last 6 sequences are val.seqmap and
 # never seen in training):
 #   motskit synth --out synth960 --sequences 48 --frames 30 --size 960x288 --seed 0 --val-fraction 0.125
-# Train (2 torch threads + 1 loader worker, on the otherwise idle 2-core CPU):
+# Train (2 torch threads, data loaded in the main process, on the otherwise idle 2-core CPU):
 #   nice -n 5 motskit train seg --data synth960 --config configs/train_seg_synth.yaml --out runs/seg_synth
 # Evaluate on the held-out sequences (and on a second generator seed):
 #   motskit eval-seg --weights src/motskit/weights/solov2_tiny_synth.pt --data synth960 --split val
@@ -12,23 +12,37 @@
 #   motskit eval-seg --weights src/motskit/weights/solov2_tiny_synth.pt --data synth960_seed1 --split all
 #
 # Result of the committed checkpoint (measured 2026-12-12, this recipe as written, run
-# 19:35-20:04 UTC on the 2-core CPU with the other jobs quiet, load 2.0-2.3 = this run's 2
-# threads + loader): 4498 iterations (8 epochs; crops from iteration 2520, epoch 5) in 1740 s
-# of training, 1745 s = 29.1 min wall clock for the whole command; final loss 0.766 (focal
-# 0.138, dice 0.209). `motskit eval-seg --split val` (180 frames, 2005 GT masks):
-#   AP50 0.525 (car 0.606, pedestrian 0.443), AP 0.229, AP75 0.181 -- short of the 0.7 target.
-#   seed-1 set, all 8 sequences (240 frames, 2733 GT): AP50 0.521 (car 0.706, pedestrian
-#   0.337), AP 0.243, AP75 0.214.
-# Previous checkpoint (whole frames only, tested at 640x192, 4245 iterations): val AP50 0.408
+# 20:55-21:25 UTC on the 2-core CPU with nothing else running, load 1.9-2.0 = the run's 2
+# threads): 6878 iterations (11 epochs; crops from iteration 3780, epoch 7) in 1740 s of
+# training, 1743 s wall clock for the whole command; final loss 0.662 (focal 0.130, dice
+# 0.177). `motskit eval-seg --split val` (180 frames, 2005 GT masks):
+#   AP50 0.601 (car 0.623, pedestrian 0.580), AP 0.263, AP75 0.202 -- short of the 0.7 target.
+#   seed-1 set, all 8 sequences (240 frames, 2733 GT): AP50 0.597 (car 0.741, pedestrian
+#   0.452), AP 0.295, AP75 0.260.
+# The same recipe with a loader worker (num_workers 1), run 19:35-20:04 while other jobs
+# shared the CPU, made 4498 iterations (0.39 s/it against 0.25 here) and gave val AP50 0.525
+# (car 0.606, pedestrian 0.443), seed-1 0.521: on 2 cores the worker and whatever else runs
+# take the step's cores (60 iterations, idle CPU: 0.208 s/it without a worker, 0.231 with
+# one, 0.306-0.316 with one and OMP_WAIT_POLICY=PASSIVE; the step alone on prepared batches
+# 0.151 s/it; torch.compile: 0.158 s/it after an 87 s first step, so no gain).
+# Switching to crops at 35% of the budget instead of 50% (iteration 2520, the old switch
+# point; run 21:35-22:04, same conditions, 6427 iterations): val AP50 0.577 (car 0.620,
+# pedestrian 0.533), seed-1 0.569 -- worse, so the switch stays at 50%.
+# Inference settings on a third set (seed 2, 8 sequences, every 3rd frame; committed
+# checkpoint of 20:04, AP50 0.546 as is): score_thr 0.05 + update_thr 0.03 0.546, mask_thr
+# 0.4 / 0.6 0.542 / 0.544, Matrix NMS sigma 1 / 4 0.541 / 0.540, linear kernel 0.546, tested
+# at 1200x360 (grids x1.875 / x1.5) 0.461 / 0.458: the defaults stay.
+# Older checkpoint (whole frames only, tested at 640x192, 4245 iterations): val AP50 0.408
 # (car 0.566, pedestrian 0.251), seed-1 0.440; the same weights tested at 800x240 (eval-seg
 # --test-size 800x240): val 0.449, seed-1 0.464.
-# Recall at IoU 0.5, any score, every 3rd val frame (667 GT; size = sqrt(box area) in the
-# 960x288 frame; a scratch script: best same-class IoU per GT): all 0.708 (car 0.715,
-# pedestrian 0.682; previous 0.549, 0.618, 0.304); <12 px 0.07, 12-20 0.59, 20-32 0.66,
-# 32-64 0.80, >64 0.82 (previous 0.00, 0.09, 0.40, 0.76, 0.81). The gap to 0.7 AP50 is now
-# as much precision (score ranking, 17k detections on 180 frames) as recall.
+# Recall of the 20:04 checkpoint (AP50 0.525) at IoU 0.5, any score, every 3rd val frame
+# (667 GT; size = sqrt(box area) in the 960x288 frame; a scratch script: best same-class IoU
+# per GT): all 0.708 (car 0.715, pedestrian 0.682; previous 0.549, 0.618, 0.304); <12 px
+# 0.07, 12-20 0.59, 20-32 0.66, 32-64 0.80, >64 0.82 (previous 0.00, 0.09, 0.40, 0.76,
+# 0.81). The gap to 0.7 AP50 was then as much precision (score ranking, 17k detections on
+# 180 frames) as recall.
 #
-# Diagnostics of this session (1 torch thread + loader, nice 10, CPU shared with two other
+# Diagnostics of session 3 (1 torch thread + loader, nice 10, CPU shared with two other
 # jobs, load 0.8-3.0; AP50 on every 3rd synth960 val frame; "gN" = test grids x N; from
 # scratch = this recipe's first phase unless noted, cosine over the iterations):
 #   from scratch, 500 it:  whole frames          640x192 0.132, 800x240 0.163   (0.55 s/it)
@@ -96,7 +110,7 @@ augment_final:
 augment_final_from: 0.5
 train_split: train
 frame_stride: 1
-num_workers: 1         # data + targets in one worker process, overlapping the step
+num_workers: 0         # data + targets in the main process (a worker competes with the 2 torch threads for the 2 cores: 0.208 vs 0.231 s/it)
 epochs: 100            # never reached: max_minutes ends the run
 batch_size: 2
 optimizer: adamw

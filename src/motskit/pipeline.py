@@ -37,7 +37,8 @@ class PipelineConfig:
     device: str = "cpu"
     seed: int = 0
     # segmentations below this score are not tracked; 0.4 chosen for the bundled segmenter on its
-    # held-out synthetic val split (mean HOTA 40.6 / 41.9 / 39.8 at 0.3 / 0.4 / 0.5)
+    # held-out synthetic val split (mean HOTA 43.3 / 43.8 / 42.8 at 0.3 / 0.4 / 0.5; the
+    # checkpoint before it: 40.6 / 41.9 / 39.8)
     min_score: float = 0.4
 
 
