@@ -569,3 +569,12 @@ def test_default_preset_embedding_rules_and_validation():
         load_tracker_config("default", {"car": {"emb_close": 0.0}})
     with pytest.raises(ValueError, match="emb_cost_limit"):
         load_tracker_config("pointtrack", {"car": {"emb_cost_limit": -1.0}})
+
+
+def test_coast_flow_validation():
+    assert load_tracker_config("default").car.coast_flow == 3
+    assert load_tracker_config("default").pedestrian.coast_flow == 0
+    with pytest.raises(ValueError, match="coast_flow must be >= 0"):
+        load_tracker_config("default", {"car": {"coast_flow": -1}})
+    with pytest.raises(ValueError, match=r"coast_flow_velocity must be in \[0, 1\]"):
+        load_tracker_config("default", {"car": {"coast_flow_velocity": 1.5}})

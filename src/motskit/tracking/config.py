@@ -19,7 +19,10 @@ sim > threshold, IoU >= min_iou and (if gate) it passes the centre-of-mass gate:
 size_j = sqrt(mask area), gap = frames since the track was last seen.
 With birth_flow, a new track starts with the frame's image flow as its velocity (under
 camera motion everything moves by about the same amount, so a track seen once is already
-predicted where the flow takes it, and gated with gate_base). With cost_limit (geometry-only;
+predicted where the flow takes it, and gated with gate_base). With coast_flow, tracks left
+unmatched are moved by the median prediction error of the tracks just matched (what the
+camera's motion changed this frame), so a track occluded while the camera turns or brakes
+is predicted where the rest of the scene went. With cost_limit (geometry-only;
 emb_cost_limit with embeddings) a pair is assigned only if its cost -sim is below the limit
 against both staying unmatched, so the Hungarian method never forces a chain of poor valid
 pairs just to match one more row.
@@ -227,6 +230,10 @@ def validate(p: ClassParams, where: str) -> None:
             raise ValueError(f"{where}: {k} must be >= 0, got {getattr(p, k)}")
     if p.birth_flow < 0:
         raise ValueError(f"{where}: birth_flow must be >= 0, got {p.birth_flow}")
+    if p.coast_flow < 0:
+        raise ValueError(f"{where}: coast_flow must be >= 0, got {p.coast_flow}")
+    if not 0.0 <= p.coast_flow_velocity <= 1.0:
+        raise ValueError(f"{where}: coast_flow_velocity must be in [0, 1], got {p.coast_flow_velocity}")
     if p.reid_keep_alive < 0:
         raise ValueError(f"{where}: reid_keep_alive must be >= 0, got {p.reid_keep_alive}")
     if p.reid_keep_alive > p.keep_alive and p.emb_close <= 0:

@@ -7,7 +7,8 @@ centre-of-mass gate around a constant-velocity prediction), optionally with a co
 so that no poor pair is forced (`cost_limit`). Matched tracks take the detection's mask,
 centre and (EMA of) embedding; unmatched detections with enough score start tracks (with
 `birth_flow`, moving at the median displacement of the class's tracks just matched: the
-image flow under camera motion); unmatched tracks stay matchable for `keep_alive` frames.
+image flow under camera motion); unmatched tracks stay matchable for `keep_alive` frames
+(with `coast_flow`, moved by the median prediction error of the tracks just matched).
 With embeddings on both sides, the embedding-aware rules of `motskit.tracking.config` apply
 (distance veto, close pairs free of the geometric gates, re-identification up to
 `reid_keep_alive`, a cost limit on the assignment); without them nothing changes. Class 10
