@@ -16,7 +16,7 @@ car:
   gate_max_area_ratio: 0.0
   motion: true
   iou_motion: true
-  velocity_momentum: 0.3
+  velocity_momentum: 0.5
   max_predict_gap: 30
   birth_flow: 3
   coast_flow: 3

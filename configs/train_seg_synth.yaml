@@ -27,7 +27,9 @@
 # 0.151 s/it; torch.compile: 0.158 s/it after an 87 s first step, so no gain).
 # Switching to crops at 35% of the budget instead of 50% (iteration 2520, the old switch
 # point; run 21:35-22:04, same conditions, 6427 iterations): val AP50 0.577 (car 0.620,
-# pedestrian 0.533), seed-1 0.569 -- worse, so the switch stays at 50%.
+# pedestrian 0.533), seed-1 0.569; at 65% (iteration 4410; run 22:14-22:43, 6508 iterations):
+# val 0.565 (car 0.630, pedestrian 0.501), seed-1 0.555 -- both worse, so the switch stays
+# at 50% (caveats: one run each, and both made 5-6% fewer iterations than the committed run).
 # Inference settings on a third set (seed 2, 8 sequences, every 3rd frame; committed
 # checkpoint of 20:04, AP50 0.546 as is): score_thr 0.05 + update_thr 0.03 0.546, mask_thr
 # 0.4 / 0.6 0.542 / 0.544, Matrix NMS sigma 1 / 4 0.541 / 0.540, linear kernel 0.546, tested

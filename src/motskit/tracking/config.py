@@ -147,16 +147,17 @@ _DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, gate=True, motion=True, iou_mo
                    reid_keep_alive=60)
 # Cars (re-tuned geometry-only on the same TUNE sequences): new tracks start with the
 # frame's image flow as velocity (birth_flow), a tighter overlap rule (min_iou 0.05 against
-# the motion-shifted mask), no centre term, a gate that does not grow with the gap, a faster
-# velocity EMA, keep-alive 10 (the benchmark's occlusion gaps reach 10 frames), and a cost
-# limit (pairs are never forced: the Hungarian method on a square-ish matrix otherwise takes a
-# chain of poor valid pairs rather than leave one row unmatched). Tune-set HOTA 69.88 -> 74.27
+# the motion-shifted mask), no centre term, a gate that does not grow with the gap,
+# keep-alive 10 (the benchmark's occlusion gaps reach 10 frames), and a cost limit (pairs are
+# never forced: the Hungarian method on a square-ish matrix otherwise takes a chain of poor
+# valid pairs rather than leave one row unmatched). Tune-set HOTA 69.88 -> 74.27
 # (oracle 78.50). Then coast_flow 3: unmatched tracks are moved by the frame's median
 # prediction error of the tracks just matched (camera motion; position only: carrying it
-# into the velocity lost 0.4-0.7 HOTA on the tune set): tune HOTA 73.97 -> 74.09.
+# into the velocity lost 0.4-0.7 HOTA on the tune set): tune HOTA 73.97 -> 74.09; with it the
+# velocity EMA goes back to the common 0.5 (0.3 / 0.4 / 0.5: 74.09 / 74.44 / 74.44).
 _DEF_CAR = dict(_DEF_COMMON, iou_weight=0.74 / 1.0091, threshold=0.8166 / 1.0091 - 8.8102,
                 min_iou=0.05, gate_max_area_ratio=0.0, birth_flow=3, keep_alive=10, gate_growth=0.0,
-                velocity_momentum=0.3, centre_weight=0.0, cost_limit=0.05, coast_flow=3)
+                centre_weight=0.0, cost_limit=0.05, coast_flow=3)
 _DEF_PED = dict(_DEF_COMMON, iou_weight=0.54 / 1.3438, threshold=0.4799 / 1.3438 - 9.4471,
                 min_iou=0.0, gate_max_area_ratio=3.0)
 
