@@ -172,11 +172,9 @@ class Tracker:
     def _coast(t, p, pairs, tracks, det_centres, pred) -> None:
         """coast_flow: the median error of the predictions of matched tracks seen in the previous
         frame moves the predictions (and velocities) of the tracks left unmatched."""
-        fresh = [(a, b) for a, b in pairs if tracks[b].last_frame == t - 1 and tracks[b].velocity is not None]
-        if len(fresh) < p.coast_flow:
+        r = Tracker._median_shift(t, pairs, tracks, det_centres, pred, p.coast_flow, moving_only=True)
+        if r is None:
             return
-        d = np.sort(det_centres[[a for a, _ in fresh]] - pred[[b for _, b in fresh]], axis=0)
-        r = (d[(len(d) - 1) // 2] + d[len(d) // 2]) / 2
         matched = {b for _, b in pairs}
         for b, tr in enumerate(tracks):
             if b not in matched and tr.velocity is not None:
@@ -186,12 +184,20 @@ class Tracker:
     def _flow(t, pairs, tracks, det_centres, min_tracks):
         """Median displacement (the image flow) of the matched tracks seen in the previous
         frame, when there are at least min_tracks of them; else None."""
-        prev = [(a, b) for a, b in pairs if tracks[b].last_frame == t - 1]
+        was = np.array([tr.centre for tr in tracks], dtype=np.float64).reshape(len(tracks), 2)
+        return Tracker._median_shift(t, pairs, tracks, det_centres, was, min_tracks)
+
+    @staticmethod
+    def _median_shift(t, pairs, tracks, det_centres, ref, min_tracks, moving_only=False):
+        """Per-axis median of det_centres[a] - ref[b] over the matched pairs (a, b) whose track
+        was seen in the previous frame (and has a velocity, if moving_only), when there are at
+        least min_tracks of them; else None."""
+        prev = [(a, b) for a, b in pairs
+                if tracks[b].last_frame == t - 1 and (not moving_only or tracks[b].velocity is not None)]
         if len(prev) < min_tracks:
             return None
-        was = np.array([tracks[b].centre for _, b in prev], dtype=np.float64)
-        d = np.sort(det_centres[[a for a, _ in prev]] - was, axis=0)  # median per axis (np.median
-        m = (d[(len(d) - 1) // 2] + d[len(d) // 2]) / 2  # gives the same, 7x slower at this size)
+        d = np.sort(det_centres[[a for a, _ in prev]] - ref[[b for _, b in prev]], axis=0)  # median per axis
+        m = (d[(len(d) - 1) // 2] + d[len(d) // 2]) / 2  # (np.median gives the same, 7x slower at this size)
         return (float(m[0]), float(m[1]))
 
     def _associate(self, t, p, tracks, di, sel, crops, boxes, areas, centres, emb):
