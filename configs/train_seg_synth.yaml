@@ -11,6 +11,12 @@
 #   motskit synth --out synth960_seed1 --sequences 8 --frames 30 --size 960x288 --seed 1
 #   motskit eval-seg --weights src/motskit/weights/solov2_tiny_synth.pt --data synth960_seed1 --split all
 #
+# Since the checkpoint: `cache: true` (decoded frames and bit-packed masks kept in memory from
+# the second epoch on) and crops done as one crop-and-resize of the original frame (same
+# samples in distribution, other random draws): data + targets 53-58 -> 25-27 ms per batch
+# (2 threads, measured 23:20 UTC). A wall-clock budget makes the iteration count depend on
+# the machine's speed: the training step alone measured 0.151 s/it in session 4 and 0.193
+# s/it at 23:20 UTC on the same 2-core machine (shared host), so reruns vary.
 # Result of the committed checkpoint (measured 2026-12-12, this recipe as written, run
 # 20:55-21:25 UTC on the 2-core CPU with nothing else running, load 1.9-2.0 = the run's 2
 # threads): 6878 iterations (11 epochs; crops from iteration 3780, epoch 7) in 1740 s of
@@ -113,6 +119,7 @@ augment_final_from: 0.5
 train_split: train
 frame_stride: 1
 num_workers: 0         # data + targets in the main process (a worker competes with the 2 torch threads for the 2 cores: 0.208 vs 0.231 s/it)
+cache: true            # keep decoded frames + bit-packed masks in memory after the first epoch (~1.4 GB)
 epochs: 100            # never reached: max_minutes ends the run
 batch_size: 2
 optimizer: adamw

@@ -173,3 +173,56 @@ def test_random_crop_keeps_masks_aligned_and_drops_cut_objects():
     small = train_transform(AugmentConfig(short_sizes=(20,), max_long=200, flip_prob=0.0, brightness=0.0,
                                           contrast=0.0, saturation=0.0, hue=0.0, crop=(32, 60)))(sample)
     assert tuple(small["image"].shape[1:]) == (32, 60) and int(small["image"][:, 20:].sum()) == 0
+
+
+def test_resize_crop_matches_resize_then_crop():
+    # one crop-and-resize of the original = resize of the whole frame, then the crop: masks
+    # exactly (nearest, integer scale 2), the image within 1 grey level
+    from torchvision.transforms.v2 import functional as TF
+
+    from motskit.models.solov2.transforms import ResizeCrop
+
+    torch.manual_seed(0)
+    h, w = 40, 120
+    img = (torch.arange(w, dtype=torch.uint8) * 2).expand(3, h, w).clone()
+    masks = np.zeros((2, h, w), bool); masks[0, 5:35, 10:100] = True; masks[1, 10:20, 104:116] = True
+    image, mask = tv_tensors.Image(img), tv_tensors.Mask(torch.from_numpy(masks).to(torch.uint8))
+    tf = ResizeCrop([80], max_long=500, crop=(32, 60))
+    seen = set()
+    for _ in range(10):
+        params = tf.make_params([image])
+        y0, x0, hh, ww = params["window"]
+        assert (hh, ww) == (16, 30)
+        seen.add((y0, x0))
+        out_i, out_m = tf.transform(image, params), tf.transform(mask, params)
+        ref_i = TF.resize(image, [80, 240], antialias=True)[:, 2 * y0:2 * y0 + 32, 2 * x0:2 * x0 + 60]
+        ref_m = TF.resize(mask, [80, 240])[:, 2 * y0:2 * y0 + 32, 2 * x0:2 * x0 + 60]
+        assert torch.equal(out_m, ref_m)
+        assert int((out_i.int() - ref_i.int()).abs()[:, :, 1:-1].max()) <= 1
+    assert len(seen) > 5
+    # through the sample pipeline: sizes, labels, alignment
+    sample = {"image": image, "masks": mask, "labels": torch.tensor([0, 1]), "meta": {}}
+    out = train_transform(AugmentConfig(short_sizes=(80,), max_long=500, flip_prob=0.0, brightness=0.0,
+                                        contrast=0.0, saturation=0.0, hue=0.0, crop=(32, 60)))(sample)
+    assert tuple(out["image"].shape[1:]) == (32, 60) and out["masks"].shape[1:] == (32, 60)
+
+
+def test_cache_returns_the_same_samples_without_reading_again(toy_kitti):
+    root = toy_kitti()
+    plain, cached = KittiMOTSSegDataset(root, seqs=["0000"]), KittiMOTSSegDataset(root, seqs=["0000"], cache=True)
+    want = [plain[i] for i in range(3)]
+    first = [cached[i] for i in range(3)]
+    for p in (root / "image_02" / "0000").iterdir():
+        p.unlink()
+    for i in range(3):
+        again = cached[i]
+        for got in (first[i], again):
+            assert torch.equal(got["image"], want[i]["image"]) and torch.equal(got["masks"].bool(), want[i]["masks"].bool())
+            assert torch.equal(got["labels"], want[i]["labels"]) and got["meta"] == want[i]["meta"]
+        again["image"][:] = 0  # a caller's in-place change does not reach the cache
+    assert torch.equal(cached[0]["image"], want[0]["image"])
+    with pytest.raises(Exception):
+        plain[0]  # the files are gone: only the cache could answer
+    from motskit.models.solov2.train import TrainSegConfig
+    with pytest.raises(ValueError, match="num_workers: 0"):
+        TrainSegConfig(cache=True, num_workers=1)

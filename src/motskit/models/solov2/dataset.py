@@ -74,10 +74,13 @@ class KittiMOTSSegDataset(Dataset):
 
     split: a seqmap name (see find_seqmap) or None for all sequences; seqs overrides it.
     frame_stride: use every n-th frame (consecutive frames are near-duplicates).
+    cache: keep each frame's decoded image and masks (bit-packed) in memory after its first
+    read, so later epochs skip the PNG and RLE decoding (about 1 MB per 960x288 frame;
+    each DataLoader worker holds its own cache).
     """
 
     def __init__(self, root, split: str | None = None, seqs: list[str] | None = None,
-                 transform=None, class_ids=DEFAULT_CLASS_IDS, frame_stride: int = 1):
+                 transform=None, class_ids=DEFAULT_CLASS_IDS, frame_stride: int = 1, cache: bool = False):
         self.root = Path(root)
         self.layout = KittiMOTSLayout(self.root)
         self.seqs = list(seqs) if seqs is not None else split_sequences(self.root, split)
@@ -88,6 +91,7 @@ class KittiMOTSSegDataset(Dataset):
         for s in self.seqs:
             n = self.layout.num_frames(s)
             self.items.extend((s, t) for t in range(0, n, max(1, int(frame_stride))))
+        self._cache: dict[int, tuple] | None = {} if cache else None
 
     def __len__(self) -> int:
         return len(self.items)
@@ -99,7 +103,7 @@ class KittiMOTSSegDataset(Dataset):
         keep = np.isin(det.classes, self.class_ids)
         return seq, t, det.select(keep), det.select(det.classes == 10)
 
-    def __getitem__(self, i: int) -> dict:
+    def _read(self, i: int):
         seq, t, det, _ = self.annotations(i)
         img = self.layout.read_image(seq, t)
         h, w = img.shape[:2]
@@ -108,9 +112,23 @@ class KittiMOTSSegDataset(Dataset):
             labels = np.asarray([self.class_ids.index(int(c)) for c in det.classes])
         else:
             masks, labels = np.zeros((0, h, w), dtype=bool), np.zeros(0, dtype=np.int64)
-        sample = _sample(img, masks, labels, {"source": str(self.root), "seq": seq, "frame": t,
-                                              "orig_size": (h, w), "index": i,
-                                              "image": str(self.layout.image_path(seq, t))})
+        meta = {"source": str(self.root), "seq": seq, "frame": t, "orig_size": (h, w), "index": i,
+                "image": str(self.layout.image_path(seq, t))}
+        return img, masks, labels, meta
+
+    def __getitem__(self, i: int) -> dict:
+        if self._cache is None:
+            sample = _sample(*self._read(i))
+        else:
+            if i not in self._cache:
+                img, masks, labels, meta = self._read(i)
+                sample = _sample(img, masks, labels, meta)
+                self._cache[i] = (sample["image"].as_subclass(torch.Tensor).clone(),
+                                  np.packbits(masks.astype(bool), axis=-1), masks.shape[-1], labels, meta)
+            image, packed, w, labels, meta = self._cache[i]
+            masks = np.unpackbits(packed, axis=-1, count=w)
+            sample = {"image": tv_tensors.Image(image.clone()), "masks": tv_tensors.Mask(torch.from_numpy(masks)),
+                      "labels": torch.as_tensor(labels, dtype=torch.int64), "meta": dict(meta)}
         return self.transform(sample) if self.transform else sample
 
 

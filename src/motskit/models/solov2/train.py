@@ -61,6 +61,7 @@ class TrainSegConfig:
     coco_image_root: str = "images"      # COCO json: image folder, relative to the json's folder
     coco_categories: str = "kins"        # 'kins' or 'coco' category map
     num_workers: int = 0
+    cache: bool = False                  # KITTI MOTS layout, num_workers 0: keep decoded frames and masks in memory
     # optimisation
     epochs: int = 12
     batch_size: int = 2                  # per process
@@ -88,6 +89,9 @@ class TrainSegConfig:
     def __post_init__(self):
         if isinstance(self.augment_final, dict):
             self.augment_final = from_dict(AugmentConfig, self.augment_final, "augment_final")
+        if self.cache and self.num_workers:
+            raise ValueError("cache: true needs num_workers: 0 (the loader's workers start afresh each epoch, "
+                             "so a cache in them would be thrown away)")
 
 
 def model_config(cfg: TrainSegConfig) -> SOLOv2Config:
@@ -161,7 +165,8 @@ def build_dataset(data, cfg: TrainSegConfig, split: str | None, transform):
                               transform=transform)
     if not data.is_dir():
         raise FileNotFoundError(f"{data}: no such dataset root (a KITTI MOTS layout folder or a COCO .json)")
-    return KittiMOTSSegDataset(data, split=split, transform=transform, frame_stride=cfg.frame_stride)
+    return KittiMOTSSegDataset(data, split=split, transform=transform, frame_stride=cfg.frame_stride,
+                               cache=cfg.cache)
 
 
 class CollateWithTargets:

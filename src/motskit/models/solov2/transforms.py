@@ -46,6 +46,46 @@ class KeepRatioResize(v2.Transform):
     _transform = transform
 
 
+class ResizeCrop(v2.Transform):
+    """KeepRatioResize followed by a random (h, w) crop, done as one crop-and-resize of the
+    original so only the crop's pixels are interpolated. Where the resized frame is smaller
+    than the crop, it is zero-padded bottom/right first."""
+
+    def __init__(self, short_sizes, max_long: int, crop: tuple[int, int]):
+        super().__init__()
+        self.resize = KeepRatioResize(short_sizes, max_long)
+        self.crop = (int(crop[0]), int(crop[1]))
+
+    def make_params(self, flat_inputs):
+        h, w = v2.query_size(flat_inputs)
+        rh, rw = self.resize.make_params(flat_inputs)["size"]
+        ch, cw = self.crop
+        top = int(torch.randint(max(rh - ch, 0) + 1, ()).item())
+        left = int(torch.randint(max(rw - cw, 0) + 1, ()).item())
+        if rh < ch or rw < cw:
+            return {"size": (rh, rw), "pad": (max(ch - rh, 0), max(cw - rw, 0)), "top": top, "left": left}
+        sy, sx = rh / h, rw / w
+        y0, y1 = int(round(top / sy)), min(h, int(round((top + ch) / sy)))
+        x0, x1 = int(round(left / sx)), min(w, int(round((left + cw) / sx)))
+        return {"window": (y0, x0, max(1, y1 - y0), max(1, x1 - x0))}
+
+    def transform(self, inpt, params):
+        if not isinstance(inpt, (tv_tensors.Image, tv_tensors.Mask)):
+            return inpt
+        ch, cw = self.crop
+        if "window" in params:
+            y0, x0, hh, ww = params["window"]
+            return TF.resized_crop(inpt, y0, x0, hh, ww, [ch, cw], antialias=True)
+        out = TF.resize(inpt, list(params["size"]), antialias=True)
+        ph, pw = params["pad"]
+        if ph or pw:
+            out = TF.pad(out, [0, 0, pw, ph], fill=0)
+        return TF.crop(out, params["top"], params["left"], ch, cw)
+
+    _get_params = make_params
+    _transform = transform
+
+
 class DropEmpty(v2.Transform):
     """Remove instances whose mask became empty (after resizing away small objects)."""
 
@@ -72,7 +112,7 @@ class AugmentConfig:
     contrast: float = 0.2
     saturation: float = 0.2
     hue: float = 0.02
-    crop: tuple[int, int] | None = None  # (h, w) random crop after the resize (zero-padded if smaller)
+    crop: tuple[int, int] | None = None  # (h, w) random crop of the resized frame (zero-padded bottom/right if smaller)
 
     def __post_init__(self):
         if self.crop is not None:
@@ -82,9 +122,10 @@ class AugmentConfig:
 
 
 def train_transform(cfg: AugmentConfig) -> v2.Compose:
-    ops = [KeepRatioResize(cfg.short_sizes, cfg.max_long)]
     if cfg.crop is not None:
-        ops.append(v2.RandomCrop(list(cfg.crop), pad_if_needed=True))
+        ops = [ResizeCrop(cfg.short_sizes, cfg.max_long, cfg.crop)]
+    else:
+        ops = [KeepRatioResize(cfg.short_sizes, cfg.max_long)]
     if cfg.flip_prob > 0:
         ops.append(v2.RandomHorizontalFlip(cfg.flip_prob))
     if max(cfg.brightness, cfg.contrast, cfg.saturation, cfg.hue) > 0:
