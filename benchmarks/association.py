@@ -11,13 +11,17 @@ shifted), false positives (real masks from other frames, moved, living 1-3 frame
 overlapping score ranges -- ids stripped. Each tracker re-tracks the detections (geometry
 only: no images) and is scored against the pseudo-GT with motskit.eval (TrackEval when
 motskit.eval is not importable). The oracle outputs the same detections with the true ids.
+`default` is the streaming tracker, frame by frame (what a robot gets); `default+stitch` is
+the same preset as `motskit associate` runs it on files: tracked, then stitched offline
+(motskit.tracking.stitch), which may use later frames.
 
 Sequences are split: `default` was tuned on the TUNE sequences only; the tables report the
 others (REPORT). Timings: tracker.update per frame with masks already decoded (decoding
 reported separately), split into `feat ms` (mask crops, areas, centres of mass: touches every
 mask pixel), `assoc ms` (prediction, gate, mask IoU, Hungarian, track update, births) and
-`out ms` (the reported masks made disjoint); a dense run overlays four car sequences for ~30
-masks per frame (`--timing-only` runs just that).
+`out ms` (the reported masks made disjoint), and `stitch ms` (the offline pass, per frame of
+the sequence, masks decoded again); a dense run overlays four car sequences for ~30 masks
+per frame (`--timing-only` runs just that).
 
     python benchmarks/association.py [--quick] [--split report|tune|all] [--timing-only] [--json FILE]
 """
@@ -39,6 +43,7 @@ from motskit.data import masks as mk
 from motskit.data.containers import Detections, Sequence
 from motskit.tracking import Tracker, TrackerConfig, load_tracker_config
 from motskit.tracking.config import ClassParams
+from motskit.tracking.stitch import stitch
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_ROOT = REPO.parent / "shared" / "data" / "real" / "pointtrack_kitti_mots_test"
@@ -168,8 +173,9 @@ def damage(gt: Sequence, cls: int, rng: np.random.Generator, a) -> Sequence:
 # ---- tracking ------------------------------------------------------------------------
 
 
-def run_tracker(cfg: TrackerConfig, dets: Sequence):
-    """-> (frames with ids, (frames, 2) seconds of [features, associate] per frame)."""
+def run_tracker(cfg: TrackerConfig, dets: Sequence, offline: bool = False):
+    """-> (frames with ids, (frames, 4) seconds of [features, associate, output, stitch] per
+    frame); offline: the tracks are then stitched (the sequence's stitch time spread evenly)."""
     tr = Tracker(cfg)
     out, times = {}, []
     for t in range(dets.num_frames):
@@ -183,7 +189,12 @@ def run_tracker(cfg: TrackerConfig, dets: Sequence):
         times.append((tr.last_timing["features"], tr.last_timing["associate"], tr.last_timing["output"]))
         if len(res):  # keep RLEs only: full-frame bitmaps of every frame would not fit in memory
             out[t] = Detections(res.height, res.width, res.classes, res.scores, res.ids, rles=res.get_rles())
-    return out, np.array(times)
+    times = np.concatenate([np.array(times).reshape(-1, 3), np.zeros((len(times), 1))], axis=1)
+    if offline:
+        t0 = time.perf_counter()
+        out = stitch(out, cfg, dets.num_frames)
+        times[:, 3] = (time.perf_counter() - t0) / max(len(times), 1)
+    return out, times
 
 
 def oracle(dets: Sequence, cls: int):
@@ -262,10 +273,16 @@ def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: i
     return out
 
 
-def methods(extra: dict | None = None) -> dict:
-    m = {"iou-baseline": baseline_config()}
+OFFLINE = "default+stitch"  # the default preset as `motskit associate` runs it: tracked, then stitched
+
+
+def methods(extra: dict | None = None, offline: bool = True) -> dict:
+    """{name: (config, offline)}: the online trackers, then (offline) the stitched default."""
+    m = {"iou-baseline": (baseline_config(), False)}
     for n in ("pointtrack", "paper", "default"):
-        m[n] = load_tracker_config(n)
+        m[n] = (load_tracker_config(n), False)
+    if offline:
+        m[OFFLINE] = (load_tracker_config("default"), True)
     m.update(extra or {})
     return m
 
@@ -274,9 +291,10 @@ def run_class(cls_name, gt, dets, cfgs, with_oracle=True):
     cls = CLASSES[cls_name]
     rows = {}
     for name, cfg in cfgs.items():
+        cfg, offline = cfg if isinstance(cfg, tuple) else (cfg, False)
         res, times = {}, []
         for s in gt:
-            r, tm = run_tracker(cfg, dets[s])
+            r, tm = run_tracker(cfg, dets[s], offline)
             res[s] = r
             times.append(tm)
         times = np.concatenate(times)
@@ -284,18 +302,19 @@ def run_class(cls_name, gt, dets, cfgs, with_oracle=True):
         row["feat ms"] = 1e3 * float(times[:, 0].mean())
         row["assoc ms"] = 1e3 * float(times[:, 1].mean())
         row["out ms"] = 1e3 * float(times[:, 2].mean())
+        row["stitch ms"] = 1e3 * float(times[:, 3].mean())
         rows[name] = row
     if with_oracle:
         res = {s: oracle(dets[s], cls) for s in gt}
         row = score(gt, res, cls_name)
-        row["feat ms"] = row["assoc ms"] = row["out ms"] = float("nan")
+        row["feat ms"] = row["assoc ms"] = row["out ms"] = row["stitch ms"] = float("nan")
         rows["oracle"] = row
     return rows
 
 
 def table(rows: dict, title: str) -> str:
-    cols = list(METRICS) + ["feat ms", "assoc ms", "out ms"]
-    lines = [title, f"{'method':<14}" + "".join(f"{c:>10}" for c in cols)]
+    cols = list(METRICS) + ["feat ms", "assoc ms", "out ms", "stitch ms"]
+    lines = [title, f"{'method':<16}" + "".join(f"{c:>10}" for c in cols)]
     for name, r in rows.items():
         cells = []
         for c in cols:
@@ -306,7 +325,7 @@ def table(rows: dict, title: str) -> str:
                 cells.append(f"{v:>10.3f}" if np.isfinite(v) else f"{'-':>10}")
             else:
                 cells.append(f"{100 * v:>10.2f}")
-        lines.append(f"{name:<14}" + "".join(cells))
+        lines.append(f"{name:<16}" + "".join(cells))
     return "\n".join(lines)
 
 
@@ -346,7 +365,7 @@ def dense_timing(root: Path, names=("0011", "0012", "0014", "0015"), start=100, 
         fr.append(d)
     out = {"objects_per_frame": float(np.mean([len(d) for d in fr])), "sequences": list(names),
            "frames": f"{start}-{start + frames - 1}", "features_ms": {}, "associate_ms": {}, "output_ms": {}}
-    for name, cfg in methods().items():
+    for name, (cfg, _) in methods(offline=False).items():
         best = np.full((len(fr), 3), np.inf)
         for _ in range(repeats):
             tr = Tracker(cfg)
@@ -411,17 +430,21 @@ def main(argv=None) -> int:
         rows = run_class(cls_name, gt, dets, methods())
         dec = decode_ms(dets)
         o = rows["oracle"]
-        dflt, base = rows["default"], rows["iou-baseline"]
+        dflt, base, off = rows["default"], rows["iou-baseline"], rows[OFFLINE]
         title = (f"{cls_name}: sequences {','.join(gt)} ({nfr} frames, {nmask} GT masks, {ndet} detections); "
                  f"RLE decode {dec:.3f} ms/frame (excluded)")
         print(table(rows, title))
         hr = dflt["HOTA"] / o["HOTA"] if o["HOTA"] else float("nan")
         ir = dflt["IDS"] / base["IDS"] if base["IDS"] else float("nan")
-        print(f"default/oracle HOTA {100 * hr:.1f}%   default/baseline IDS {ir:.3f}   "
+        hro = off["HOTA"] / o["HOTA"] if o["HOTA"] else float("nan")
+        iro = off["IDS"] / base["IDS"] if base["IDS"] else float("nan")
+        print(f"default (online)/oracle HOTA {100 * hr:.1f}%, IDS/baseline {ir:.3f};   "
+              f"{OFFLINE}/oracle HOTA {100 * hro:.1f}%, IDS/baseline {iro:.3f}   "
               f"({time.perf_counter() - t0:.0f} s)\n")
         out["classes"][cls_name] = {"sequences": list(gt), "frames": nfr, "gt_masks": nmask, "detections": ndet,
                                     "decode_ms_per_frame": dec, "rows": rows,
-                                    "default_over_oracle_hota": hr, "default_over_baseline_ids": ir}
+                                    "default_over_oracle_hota": hr, "default_over_baseline_ids": ir,
+                                    "offline_over_oracle_hota": hro, "offline_over_baseline_ids": iro}
         sys.stdout.flush()
     if "car" in a.classes or a.timing_only:
         dt = dense_timing(Path(a.root))
@@ -440,7 +463,7 @@ def main(argv=None) -> int:
     from motskit import config as cfgmod
     from motskit.runinfo import write_run_record
 
-    write_run_record(path.parent, config={k: cfgmod.to_dict(v) for k, v in methods().items()}, seed=a.seed,
+    write_run_record(path.parent, config={k: cfgmod.to_dict(v) for k, (v, _) in methods().items()}, seed=a.seed,
                      extra={"args": vars(a)}, name=path.stem + ".run.json")
     print(f"wrote {path}")
     return 0

@@ -31,6 +31,12 @@ car:
   emb_close_gate: 0.0
   emb_cost_limit: 2.5
   reid_keep_alive: 60
+  stitch_max_gap: 3
+  stitch_gate: 1.0
+  stitch_gate_growth: 0.25
+  stitch_fit: 5
+  stitch_area_ratio: 2.0
+  stitch_flow: 3
 pedestrian:
   emb_scale: 1.0
   emb_offset: 0.0
@@ -62,3 +68,9 @@ pedestrian:
   emb_close_gate: 0.0
   emb_cost_limit: 2.5
   reid_keep_alive: 60
+  stitch_max_gap: 3
+  stitch_gate: 1.0
+  stitch_gate_growth: 0.25
+  stitch_fit: 5
+  stitch_area_ratio: 2.0
+  stitch_flow: 3

@@ -17,6 +17,8 @@ def register(sub) -> None:
     p.add_argument("--embedder", default=None, help="PointTrack embedder checkpoint (with --images)")
     p.add_argument("--device", default="cpu", help="torch device for the embedder")
     p.add_argument("--seed", type=int, default=0, help="seed of the embedder's point sampling (per sequence)")
+    p.add_argument("--online", action="store_true",
+                   help="no offline stitching: the ids the streaming tracker gives, frame by frame")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -32,9 +34,10 @@ def run(args) -> int:
         raise ValueError("--images and --embedder go together")
     embedder = load_embedder(args.embedder, args.device) if args.embedder else None
     stats = associate_dir(args.detections, args.out, cfg, images=args.images, embedder=embedder,
-                          progress=not args.quiet, seed=args.seed)
+                          progress=not args.quiet, seed=args.seed, offline=not args.online)
     write_run_record(args.out, config=cfgmod.to_dict(cfg), seed=args.seed if embedder is not None else None,
                      extra={"preset": args.preset, "config_file": args.config, "embedder": args.embedder,
+                            "offline_stitching": not args.online,
                             "sequences": stats}, name="associate_run.json")
     n = sum(s["tracked_masks"] for s in stats.values())
     print(f"associated {len(stats)} sequences, {n} tracked masks -> {args.out}")

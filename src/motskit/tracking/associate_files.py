@@ -13,13 +13,16 @@ from motskit.data import kitti_mots
 from motskit.data.containers import Sequence
 from motskit.data.errors import MOTSFormatError
 from motskit.tracking.config import TrackerConfig
+from motskit.tracking.stitch import stitch
 from motskit.tracking.tracker import Tracker
 
 
-def track_sequence(seq: Sequence, config: TrackerConfig, embed=None) -> dict:
+def track_sequence(seq: Sequence, config: TrackerConfig, embed=None, offline: bool = True) -> dict:
     """Run a fresh Tracker over every frame of `seq`; returns {frame: Detections with ids}.
 
     embed: optional callable (frame index, Detections) -> (N, D) embeddings.
+    offline: then stitch the tracks (motskit.tracking.stitch; on for the classes whose
+    stitch_max_gap > 0), since the whole sequence is at hand.
     """
     tracker = Tracker(config)
     out = {}
@@ -30,6 +33,8 @@ def track_sequence(seq: Sequence, config: TrackerConfig, embed=None) -> dict:
         res = tracker.update(det, frame=t)
         if len(res):
             out[t] = res
+    if offline:
+        out = stitch(out, config, seq.num_frames)
     return out
 
 
@@ -70,12 +75,14 @@ def associate_dir(
     embedder=None,
     progress: bool = True,
     seed: int = 0,
+    offline: bool = True,
 ) -> dict:
     """Track every *.txt in det_dir into out_dir/<same name>. Returns per-sequence stats.
 
     images + embedder (an object with .embed(image_bgr, dets) -> (N, D)) enable appearance;
     an embedder with .reset(seed) is re-seeded at the start of every sequence, so each
-    sequence's output does not depend on which sequences ran before it.
+    sequence's output does not depend on which sequences ran before it. offline: stitch the
+    tracks after tracking (see track_sequence).
     Outputs are written atomically; nothing is written for a sequence whose input is bad.
     """
     det_dir, out_dir = Path(det_dir), Path(out_dir)
@@ -117,7 +124,7 @@ def associate_dir(
                 return embedder.embed(img, det)
 
         t0 = time.perf_counter()
-        frames = track_sequence(seq, config, embed)
+        frames = track_sequence(seq, config, embed, offline)
         dt = time.perf_counter() - t0
         kitti_mots.write_txt(out_dir / f.name, frames)
         stats[f.stem] = {

@@ -25,7 +25,9 @@ camera's motion changed this frame), so a track occluded while the camera turns 
 is predicted where the rest of the scene went. With cost_limit (geometry-only;
 emb_cost_limit with embeddings) a pair is assigned only if its cost -sim is below the limit
 against both staying unmatched, so the Hungarian method never forces a chain of poor valid
-pairs just to match one more row.
+pairs just to match one more row. The stitch_* parameters are offline only (tracking from
+files, `motskit associate`; the streaming Tracker never reads them): see
+motskit.tracking.stitch.
 
 Embedding-aware rules (only when the detections and all of the class's matchable tracks
 have embeddings; geometry-only tracking is unchanged by them): a pair with D > emb_max_dist
@@ -95,6 +97,15 @@ class ClassParams:
     emb_close_gate: float = 0.0  # close pairs get the centre gate's limit times this (0: no gate for them)
     emb_cost_limit: float = 0.0  # pairs must cost (-sim) less than this vs both staying unmatched (0: off)
     reid_keep_alive: int = 0  # tracks with an embedding stay matchable this long, past keep_alive only by close pairs
+    # offline stitching (motskit.tracking.stitch; tracking from files only, the streaming
+    # Tracker never uses these): a track that ends is joined to one of the class that starts
+    # at most stitch_max_gap frames later when each one's end extrapolates onto the other's
+    stitch_max_gap: int = 0  # 0: off
+    stitch_gate: float = 1.0  # allowed extrapolation error (in sqrt(mask area)) at a gap of 1 frame
+    stitch_gate_growth: float = 0.25  # added per further frame of gap
+    stitch_fit: int = 5  # observations of each track's end / start that give its velocity
+    stitch_area_ratio: float = 2.0  # areas of end and start may differ by at most this factor (0: any)
+    stitch_flow: int = 3  # camera-motion correction from >= this many tracks per frame (0: off)
 
 
 @dataclass
@@ -144,7 +155,13 @@ _DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, gate=True, motion=True, iou_mo
                    # cost -sim is below 2.5 (else both stay unmatched). Tuned on `motskit synth
                    # --scenario crossing --seed 202` (4 x 80 frames), tested on seed 101.
                    emb_max_dist=2.0, emb_close=2.0, emb_close_gate=0.0, emb_cost_limit=2.5,
-                   reid_keep_alive=60)
+                   reid_keep_alive=60,
+                   # offline (motskit associate): tracks that end are joined to tracks starting
+                   # 1-3 frames later when both extrapolate onto each other. Geometry only, on
+                   # the TUNE sequences: cars 74.44 -> 74.57 HOTA (IDS 234 -> 211), pedestrians
+                   # 64.54 -> 64.70; longer gaps join more wrong pairs than right ones (max gap
+                   # 10: cars 73.92, 32 right / 36 wrong / 14 false-positive joins)
+                   stitch_max_gap=3)
 # Cars (re-tuned geometry-only on the same TUNE sequences): new tracks start with the
 # frame's image flow as velocity (birth_flow), a tighter overlap rule (min_iou 0.05 against
 # the motion-shifted mask), no centre term, a gate that does not grow with the gap,
@@ -239,6 +256,13 @@ def validate(p: ClassParams, where: str) -> None:
         raise ValueError(f"{where}: reid_keep_alive must be >= 0, got {p.reid_keep_alive}")
     if p.reid_keep_alive > p.keep_alive and p.emb_close <= 0:
         raise ValueError(f"{where}: reid_keep_alive > keep_alive needs emb_close > 0 (re-identification is by close pairs only)")
+    if p.stitch_max_gap < 0 or p.stitch_fit < 1 or p.stitch_flow < 0:
+        raise ValueError(f"{where}: stitch_max_gap and stitch_flow must be >= 0 and stitch_fit >= 1, got "
+                         f"{p.stitch_max_gap}, {p.stitch_flow}, {p.stitch_fit}")
+    if p.stitch_gate < 0 or p.stitch_gate_growth < 0 or p.stitch_area_ratio < 0:
+        raise ValueError(f"{where}: stitch_gate, stitch_gate_growth and stitch_area_ratio must be >= 0")
+    if 0 < p.stitch_area_ratio < 1:
+        raise ValueError(f"{where}: stitch_area_ratio must be 0 (off) or >= 1, got {p.stitch_area_ratio}")
     if p.gate and p.gate_base <= 0:
         raise ValueError(f"{where}: gate_base must be > 0 when gate is on")
 
