@@ -1,6 +1,6 @@
 """DDP smoke test: `torchrun` with two CPU processes (gloo) trains the tiny model; every
-rank ends with the same weights (gradients were averaged), different from the start, and
-rank 0 wrote the checkpoint."""
+rank ends with the same weights (gradients were averaged), different from the start, both
+switch to the final augmentation at the same epoch, and rank 0 wrote the checkpoint."""
 
 import subprocess
 import sys
@@ -15,7 +15,8 @@ from motskit.models.solov2.transforms import AugmentConfig
 import torch.distributed as dist
 root, out = sys.argv[1], sys.argv[2]
 cfg = TrainSegConfig(model_preset="tiny", augment=AugmentConfig(short_sizes=(64,), max_long=96),
-                     batch_size=1, epochs=1, lr=0.02, warmup_iters=1, log_every=1, seed=5)
+                     augment_final=AugmentConfig(short_sizes=(64,), max_long=96, crop=(32, 48)),
+                     augment_final_from=0.5, batch_size=1, epochs=2, lr=0.02, warmup_iters=1, log_every=1, seed=5)
 res = train(cfg, root, out, progress=False)
 rank = dist.get_rank()
 torch.save({k: v.detach().clone() for k, v in res["model"].state_dict().items()}, f"{out}/rank{rank}.pt")
@@ -52,6 +53,8 @@ def test_torchrun_two_cpu_processes(toy_kitti, tmp_path):
             changed += int(not torch.equal(v, init[k]))
         assert torch.equal(v, ck["model"][k]), k
     assert changed > 10
-    # 4 frames / 2 ranks / batch 1 = 2 iterations
+    # 4 frames / 2 ranks / batch 1 = 2 iterations per epoch; the second epoch on crops
+    # (the switch is agreed on with an all-reduce that every rank must join, or the run hangs)
     rows = (out / "metrics.csv").read_text().strip().splitlines()
-    assert len(rows) == 3
+    assert len(rows) == 5
+    assert "epoch 2 (iteration 2) on: augment_final" in proc.stdout

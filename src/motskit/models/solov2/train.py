@@ -302,8 +302,13 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
     done = start_epoch
     final_tf = train_transform(cfg.augment_final) if cfg.augment_final is not None else None
     for epoch in range(start_epoch, cfg.epochs):
-        if final_tf is not None and dataset.transform is not final_tf and \
-                run_progress(it, iters_per_epoch, cfg, time.time() - t_sched) >= cfg.augment_final_from:
+        switch = False
+        if final_tf is not None and dataset.transform is not final_tf:
+            prog = torch.tensor(run_progress(it, iters_per_epoch, cfg, time.time() - t_sched))
+            if world > 1:  # every rank switches at the same epoch (the clocks differ a little)
+                dist.all_reduce(prog, op=dist.ReduceOp.MAX)
+            switch = float(prog) >= cfg.augment_final_from
+        if switch:
             dataset.transform = final_tf
             if rank == 0:
                 print(f"epoch {epoch + 1} (iteration {it}) on: augment_final", flush=True)
