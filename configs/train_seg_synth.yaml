@@ -17,6 +17,12 @@
 # (2 threads, measured 23:20 UTC). A wall-clock budget makes the iteration count depend on
 # the machine's speed: the training step alone measured 0.151 s/it in session 4 and 0.193
 # s/it at 23:20 UTC on the same 2-core machine (shared host), so reruns vary.
+# This recipe as written now (cache, crop-and-resize), run 23:30-00:00 UTC, nothing else
+# running: 7545 iterations (crops from 3780, as before; the crop phase 11% faster), final
+# loss 0.544 (was 0.662), but val AP50 0.590 (car 0.652, pedestrian 0.528), AP 0.262, AP75
+# 0.206; seed-1 0.573 (car 0.733, pedestrian 0.413) -- no better than the committed
+# checkpoint (0.601 / 0.597), which stays: 10% more iterations are within the run-to-run
+# spread, and a lower training loss did not carry over to held-out AP.
 # Result of the committed checkpoint (measured 2026-12-12, this recipe as written, run
 # 20:55-21:25 UTC on the 2-core CPU with nothing else running, load 1.9-2.0 = the run's 2
 # threads): 6878 iterations (11 epochs; crops from iteration 3780, epoch 7) in 1740 s of
