@@ -12,6 +12,8 @@ def register(tsub) -> None:
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint_last.pt")
     p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 ... (torchrun: one GPU per rank)")
     p.add_argument("--epochs", type=int, default=None, help="override the recipe's epochs")
+    p.add_argument("--init-weights", default=None, metavar="CKPT",
+                   help="start from this motskit SOLOv2 checkpoint (fine-tune; e.g. `motskit convert` output)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
 
@@ -20,8 +22,8 @@ def run(args) -> int:
     from motskit.config import load
     from motskit.models.solov2.train import TrainSegConfig, train
 
-    overrides = {"epochs": args.epochs} if args.epochs is not None else None
-    cfg = load(TrainSegConfig, args.config, overrides)
+    overrides = {k: v for k, v in (("epochs", args.epochs), ("init_weights", args.init_weights)) if v is not None}
+    cfg = load(TrainSegConfig, args.config, overrides or None)
     res = train(cfg, args.data, args.out, device=args.device, resume=args.resume,
                 progress=not args.no_progress)
     last = res["last"]

@@ -192,3 +192,35 @@ def test_run_progress_follows_the_schedule_clock():
     assert run_progress(300, 100, iters, 1e6) == pytest.approx(0.75)   # no time budget
     capped = TrainSegConfig(epochs=4, max_minutes=10.0)
     assert run_progress(100, 100, capped, 300.0) == pytest.approx(0.5)  # time ends the run first
+
+
+def test_init_weights_starts_from_a_checkpoint_strictly(toy_kitti, tmp_path):
+    from motskit.models.solov2.checkpoint import init_from_checkpoint, save_segmenter
+    from motskit.models.solov2.config import preset
+    from motskit.models.solov2.model import SOLOv2
+
+    torch.set_num_threads(1)
+    root = toy_kitti(seqs={"0000": 2}, splits={"train": ["0000"]})
+    torch.manual_seed(7)
+    src = SOLOv2(preset("tiny", test_scale=(96, 64)))
+    ckpt = save_segmenter(src, tmp_path / "src.pt")
+    # lr 0: the run's weights stay those it started from (BatchNorm buffers aside)
+    res = train(tiny_cfg(epochs=1, lr=0.0, init_weights=str(ckpt)), root, tmp_path / "ft", progress=False)
+    out = res["model"].state_dict()
+    for k, v in src.state_dict().items():
+        if "running_" not in k and "num_batches" not in k:
+            assert torch.equal(out[k], v), k
+    fresh = train(tiny_cfg(epochs=1, lr=0.0), root, tmp_path / "fresh", progress=False)["model"].state_dict()
+    assert not torch.equal(fresh["head.cate_pred.weight"], src.state_dict()["head.cate_pred.weight"])
+
+    # another class count: refused with the tensor named, unless that head is excluded
+    three = SOLOv2(preset("tiny", test_scale=(96, 64), num_classes=3, class_names=("car", "pedestrian", "x")))
+    with pytest.raises(ValueError, match=r"src.pt: does not fit .*head.cate_pred.weight \(2, 64, 3, 3\) vs \(3, 64, 3, 3\)"):
+        init_from_checkpoint(three, ckpt)
+    before = three.state_dict()["head.cate_pred.weight"].clone()
+    copied = init_from_checkpoint(three, ckpt, exclude=("head.cate_pred.",))
+    assert "head.cate_pred.weight" not in copied and "head.kernel_pred.weight" in copied
+    assert torch.equal(three.state_dict()["head.cate_pred.weight"], before)
+    assert torch.equal(three.state_dict()["head.kernel_pred.weight"], src.state_dict()["head.kernel_pred.weight"])
+    with pytest.raises(FileNotFoundError, match="nope.pt: no such checkpoint"):
+        init_from_checkpoint(three, tmp_path / "nope.pt")

@@ -32,9 +32,7 @@ def save_segmenter(model: SOLOv2, path, **extra) -> Path:
     return path
 
 
-def load_segmenter(path, device="cpu", config_overrides: dict | None = None) -> SOLOv2:
-    """Load a motskit SOLOv2 checkpoint (strict) onto `device`, in eval mode."""
-    path = Path(path)
+def _read(path: Path) -> dict:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such checkpoint")
     try:
@@ -45,6 +43,41 @@ def load_segmenter(path, device="cpu", config_overrides: dict | None = None) -> 
         keys = sorted(ckpt)[:8] if isinstance(ckpt, dict) else type(ckpt).__name__
         raise ValueError(f"{path}: not a motskit SOLOv2 checkpoint (top-level keys {keys}); "
                          "convert published checkpoints with `motskit convert`")
+    return ckpt
+
+
+def _few(keys) -> str:
+    keys = list(keys)
+    return f"{keys[:5]}{'...' if len(keys) > 5 else ''}"
+
+
+def init_from_checkpoint(model: SOLOv2, path, exclude: tuple[str, ...] = ()) -> list[str]:
+    """Copy the weights of a motskit SOLOv2 checkpoint into `model` (to fine-tune it, e.g.
+    a converted COCO model on KINS). Strict: every tensor of the model is filled and every
+    tensor of the checkpoint used, with equal shapes, except those whose names start with
+    one of `exclude` (e.g. 'head.cate_pred.' for another class count), which keep
+    the model's own initialisation. Returns the names of the tensors copied."""
+    path = Path(path)
+    src = _read(path)["model"]
+    own = model.state_dict()
+    skip = lambda k: any(k.startswith(p) for p in exclude)  # noqa: E731
+    missing = [k for k in own if k not in src and not skip(k)]
+    unexpected = [k for k in src if k not in own and not skip(k)]
+    shapes = [f"{k} {tuple(src[k].shape)} vs {tuple(own[k].shape)}" for k in own
+              if k in src and not skip(k) and src[k].shape != own[k].shape]
+    if missing or unexpected or shapes:
+        raise ValueError(f"{path}: does not fit the model being trained: missing {_few(missing)}, "
+                         f"unexpected {_few(unexpected)}, shape mismatch {_few(shapes)} "
+                         "(init_exclude lists name prefixes to leave at their initialisation)")
+    copied = [k for k in own if not skip(k)]
+    model.load_state_dict({**own, **{k: src[k] for k in copied}})
+    return copied
+
+
+def load_segmenter(path, device="cpu", config_overrides: dict | None = None) -> SOLOv2:
+    """Load a motskit SOLOv2 checkpoint (strict) onto `device`, in eval mode."""
+    path = Path(path)
+    ckpt = _read(path)
     data = dict(ckpt["config"])
     data["pretrained_backbone"] = False
     if config_overrides:
@@ -53,7 +86,6 @@ def load_segmenter(path, device="cpu", config_overrides: dict | None = None) -> 
     model = SOLOv2(cfg)
     missing, unexpected = model.load_state_dict(ckpt["model"], strict=False)
     if missing or unexpected:
-        raise ValueError(f"{path}: checkpoint does not match its config: missing {missing[:5]}"
-                         f"{'...' if len(missing) > 5 else ''}, unexpected {unexpected[:5]}"
-                         f"{'...' if len(unexpected) > 5 else ''}")
+        raise ValueError(f"{path}: checkpoint does not match its config: missing {_few(missing)}, "
+                         f"unexpected {_few(unexpected)}")
     return model.to(device).eval()

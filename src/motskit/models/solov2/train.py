@@ -81,6 +81,8 @@ class TrainSegConfig:
     amp: bool = True                     # float16 autocast + grad scaling, on CUDA only
     cpu_bf16: bool = False               # bfloat16 autocast on the CPU (fast with AMX / AVX512-BF16)
     seed: int = 0
+    init_weights: str | None = None      # motskit SOLOv2 checkpoint to start from (fine-tuning; ignored on resume)
+    init_exclude: tuple[str, ...] = ()   # tensor-name prefixes left at their initialisation (e.g. another class count)
     log_every: int = 20
     max_iters: int | None = None         # stop early (smoke tests)
     max_minutes: float | None = None     # wall-clock budget: stop (and save) after the step that passes it
@@ -248,7 +250,11 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
     iters_per_epoch = max(1, iters_per_epoch)
 
     check_schedule(cfg)
-    model = SOLOv2(mcfg).to(device)
+    model = SOLOv2(mcfg)
+    if cfg.init_weights and not resume:
+        from motskit.models.solov2.checkpoint import init_from_checkpoint
+        init_from_checkpoint(model, cfg.init_weights, tuple(cfg.init_exclude))
+    model = model.to(device)
     params = [p for p in model.parameters() if p.requires_grad]
     if cfg.optimizer == "adamw":
         opt = torch.optim.AdamW(params, lr=cfg.lr, betas=tuple(cfg.betas), weight_decay=cfg.weight_decay)
