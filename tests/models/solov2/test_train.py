@@ -224,3 +224,42 @@ def test_init_weights_starts_from_a_checkpoint_strictly(toy_kitti, tmp_path):
     assert torch.equal(three.state_dict()["head.kernel_pred.weight"], src.state_dict()["head.kernel_pred.weight"])
     with pytest.raises(FileNotFoundError, match="nope.pt: no such checkpoint"):
         init_from_checkpoint(three, tmp_path / "nope.pt")
+
+
+def test_model_ema_follows_the_hand_computed_recursion():
+    from motskit.models.solov2.train import ModelEMA
+
+    m = torch.nn.BatchNorm1d(1)
+    with torch.no_grad():
+        m.weight.fill_(1.0)
+    ema = ModelEMA(m, decay=0.5)
+    expect = 1.0
+    for t, w in enumerate([3.0, 5.0, 7.0]):
+        with torch.no_grad():
+            m.weight.fill_(w)
+        m.num_batches_tracked.fill_(t + 1)
+        ema.update(m)
+        d = min(0.5, (1 + t) / (10 + t))  # 0.1, 2/11, 0.25
+        expect = d * expect + (1 - d) * w
+        assert float(ema.state["weight"]) == pytest.approx(expect)
+        assert int(ema.state["num_batches_tracked"]) == t + 1
+    assert expect == pytest.approx(0.25 * (2 / 11 * (0.1 * 1 + 0.9 * 3) + 9 / 11 * 5) + 0.75 * 7)
+
+
+def test_ema_weights_are_saved_as_the_final_model_and_resume_identically(toy_kitti, tmp_path):
+    torch.set_num_threads(1)
+    root = toy_kitti(seqs={"0000": 4}, splits={"train": ["0000"]})
+    full = train(tiny_cfg(ema_decay=0.9), root, tmp_path / "full", progress=False)
+    final = torch.load(full["checkpoint"], weights_only=True)["model"]
+    st = torch.load(tmp_path / "full" / "checkpoint_last.pt", weights_only=False)
+    assert st["ema"]["updates"] == 4
+    k = "head.cate_pred.weight"
+    assert torch.equal(final[k], st["ema"]["state"][k]) and not torch.equal(final[k], st["model"][k])
+    assert torch.equal(full["model"].state_dict()[k], final[k])
+    train(tiny_cfg(ema_decay=0.9, epochs=1), root, tmp_path / "part", progress=False)
+    part = train(tiny_cfg(ema_decay=0.9), root, tmp_path / "part", resume=True, progress=False)
+    again = torch.load(part["checkpoint"], weights_only=True)["model"]
+    for name in final:
+        assert torch.equal(final[name], again[name]), name
+    with pytest.raises(ValueError, match="ema_decay must be in"):
+        tiny_cfg(ema_decay=1.0)

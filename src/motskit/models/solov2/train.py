@@ -81,6 +81,7 @@ class TrainSegConfig:
     amp: bool = True                     # float16 autocast + grad scaling, on CUDA only
     cpu_bf16: bool = False               # bfloat16 autocast on the CPU (fast with AMX / AVX512-BF16)
     seed: int = 0
+    ema_decay: float = 0.0               # >0: keep an exponential moving average of the weights; it is what model_final.pt holds
     init_weights: str | None = None      # motskit SOLOv2 checkpoint to start from (fine-tuning; ignored on resume)
     init_exclude: tuple[str, ...] = ()   # tensor-name prefixes left at their initialisation (e.g. another class count)
     log_every: int = 20
@@ -91,6 +92,8 @@ class TrainSegConfig:
     def __post_init__(self):
         if isinstance(self.augment_final, dict):
             self.augment_final = from_dict(AugmentConfig, self.augment_final, "augment_final")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
         if self.cache and self.num_workers:
             raise ValueError("cache: true needs num_workers: 0 (the loader's workers start afresh each epoch, "
                              "so a cache in them would be thrown away)")
@@ -185,6 +188,34 @@ class CollateWithTargets:
         return b
 
 
+class ModelEMA:
+    """Exponential moving average of a module's state (weights and BatchNorm statistics):
+    ema = d * ema + (1 - d) * current after every step, with d = min(decay, (1 + t) / (10 + t))
+    at update t (0-based) so that the first updates follow the fast-moving early weights.
+    Integer buffers (BatchNorm's counters) are copied."""
+
+    def __init__(self, model: torch.nn.Module, decay: float):
+        self.decay, self.updates = float(decay), 0
+        self.state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        d = min(self.decay, (1 + self.updates) / (10 + self.updates))
+        for k, v in model.state_dict().items():
+            if v.dtype.is_floating_point:
+                self.state[k].mul_(d).add_(v.detach(), alpha=1 - d)
+            else:
+                self.state[k].copy_(v)
+        self.updates += 1
+
+    def state_dict(self) -> dict:
+        return {"decay": self.decay, "updates": self.updates, "state": self.state}
+
+    def load_state_dict(self, st: dict) -> None:
+        self.decay, self.updates = float(st["decay"]), int(st["updates"])
+        self.state = {k: v.clone() for k, v in st["state"].items()}
+
+
 def _dist_info():
     if "RANK" in os.environ and "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1:
         return int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"]), int(os.environ.get("LOCAL_RANK", 0))
@@ -197,9 +228,10 @@ def _atomic_save(obj, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def inference_checkpoint(model: torch.nn.Module, mcfg: SOLOv2Config) -> dict:
-    """The checkpoint layout `load_segmenter` reads."""
-    return {"model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+def inference_checkpoint(model: torch.nn.Module, mcfg: SOLOv2Config, state: dict | None = None) -> dict:
+    """The checkpoint layout `load_segmenter` reads (weights: `state`, else the model's)."""
+    state = model.state_dict() if state is None else state
+    return {"model": {k: v.detach().cpu() for k, v in state.items()},
             "config": to_dict(mcfg), "classes": list(mcfg.class_names),
             "motskit_version": motskit.__version__}
 
@@ -220,7 +252,8 @@ def _set_rng_state(st: dict) -> None:
 def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", resume: bool = False,
           progress: bool = True) -> dict:
     """Train; returns {'checkpoint': path of the inference checkpoint, 'iterations', 'epochs',
-    'last': last logged losses, 'seconds', 'model': the trained module}. Under torchrun every
+    'last': last logged losses, 'seconds', 'model': the trained module, with the averaged
+    weights when ema_decay > 0}. Under torchrun every
     rank calls this."""
     from motskit.models.solov2.model import SOLOv2  # the model engineer's module
 
@@ -266,6 +299,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
     use_amp = bool(cfg.amp and device.type == "cuda")
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
     criterion = SOLOv2Loss(cfg.loss)
+    ema = ModelEMA(model, cfg.ema_decay) if cfg.ema_decay > 0 else None
 
     start_epoch, it = 0, 0
     state_path = out / "checkpoint_last.pt"
@@ -284,6 +318,8 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
         opt.load_state_dict(st["optimizer"])
         sched.load_state_dict(st["scheduler"])
         scaler.load_state_dict(st["scaler"])
+        if ema is not None:
+            ema.load_state_dict(st["ema"])
         start_epoch, it = st["epoch"], st["iteration"]
         clock["elapsed"] = float(st.get("elapsed", 0.0))
         _set_rng_state(st["rng"][rank] if rank < len(st["rng"]) else st["rng"][0])
@@ -351,6 +387,8 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
                 torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
             scaler.step(opt)
             scaler.update()
+            if ema is not None:
+                ema.update(model)
             if cfg.lr_schedule == "cosine" and cfg.schedule_clock == "time":
                 prog = torch.tensor(run_progress(it, iters_per_epoch, cfg, time.time() - t_sched))
                 if world > 1:  # every rank uses the same lr
@@ -387,9 +425,10 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
             _atomic_save({"model": model.state_dict(), "optimizer": opt.state_dict(),
                           "scheduler": sched.state_dict(), "scaler": scaler.state_dict(),
                           "epoch": epoch + 1, "iteration": it, "train_config": to_dict(cfg),
-                          "elapsed": time.time() - t_sched,
+                          "elapsed": time.time() - t_sched, "ema": ema.state_dict() if ema is not None else None,
                           "rng": _gather_rng(world), "motskit_version": motskit.__version__}, state_path)
-            _atomic_save(inference_checkpoint(model, mcfg), out / "model_final.pt")
+            _atomic_save(inference_checkpoint(model, mcfg, ema.state if ema is not None else None),
+                         out / "model_final.pt")
         elif world > 1:
             _gather_rng(world)
         done = epoch + 1
@@ -397,6 +436,8 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
             break
     if world > 1:
         dist.barrier()
+    if ema is not None:  # the module returned holds what model_final.pt holds
+        model.load_state_dict(ema.state)
     return {"checkpoint": out / "model_final.pt", "iterations": it, "epochs": done,
             "last": last, "seconds": time.time() - t0, "model": model}
 
