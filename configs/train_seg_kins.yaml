@@ -10,8 +10,10 @@
 # LR: the spec's COCO recipe is 0.01 for 16 images (8 GPUs x 2); lr here is per global
 # batch = batch_size x world size, so 0.00125 for one GPU with 2 images, 0.01 for 8 GPUs.
 # The seed paper's StepLR initial lr 0.05 (batch unstated, COCO-pretrained start) would be
-# lr: 0.05 with the same schedule; start from a converted COCO checkpoint (motskit convert)
-# with model.label_map for the 2-class head, or from ImageNet (pretrained_backbone: true).
+# lr: 0.05 with the same schedule; start from a converted COCO checkpoint (motskit convert
+# --from solo SOLOv2_LIGHT_448_R34_3x.pth --out r34_coco.pt, then train seg --init-weights
+# r34_coco.pt with init_exclude: ["head.cate_pred."] so the 2-class output layer starts
+# fresh), or from ImageNet (pretrained_backbone: true).
 model_preset: r34_light
 model:
   pretrained_backbone: true
