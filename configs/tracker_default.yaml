@@ -27,7 +27,7 @@ car:
   min_hits: 1
   emb_momentum: 0.8
   emb_max_dist: 2.0
-  emb_close: 2.0
+  emb_close: 1.0
   emb_close_gate: 0.0
   emb_cost_limit: 2.5
   reid_keep_alive: 60
@@ -64,7 +64,7 @@ pedestrian:
   min_hits: 1
   emb_momentum: 0.8
   emb_max_dist: 2.0
-  emb_close: 2.0
+  emb_close: 1.0
   emb_close_gate: 0.0
   emb_cost_limit: 2.5
   reid_keep_alive: 60

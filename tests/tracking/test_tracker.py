@@ -561,9 +561,19 @@ def test_solve_cost_limit_hand_computed():
     assert A.solve(sim, np.array([[False, False], [False, True]]), cost_limit=5.0) == [(1, 1)]
 
 
+@pytest.mark.parametrize("d,same", [(0.5, True), (1.5, False)])
+def test_default_preset_lets_only_close_pairs_past_the_gate(d, same):
+    # a car 10x10 jumping 40 px (4 sizes, no overlap) between consecutive frames: kept only
+    # when appearance is close (D <= 1); D = 1.5 is allowed (< emb_max_dist 2) but must pass the gate
+    tr = Tracker(load_tracker_config("default"))
+    tr.update(frame([(20, 20, 1)], emb=[[0.0, 0.0]]), frame=0)
+    out = tr.update(frame([(60, 20, 1)], emb=[[d, 0.0]]), frame=1)
+    assert ids_of(out) == ([1001] if same else [1002])
+
+
 def test_default_preset_embedding_rules_and_validation():
     p = load_tracker_config("default").car
-    assert (p.emb_max_dist, p.emb_close, p.emb_cost_limit, p.reid_keep_alive) == (2.0, 2.0, 2.5, 60)
+    assert (p.emb_max_dist, p.emb_close, p.emb_cost_limit, p.reid_keep_alive) == (2.0, 1.0, 2.5, 60)
     assert p.reid_keep_alive > p.keep_alive
     with pytest.raises(ValueError, match="reid_keep_alive"):
         load_tracker_config("default", {"car": {"emb_close": 0.0}})

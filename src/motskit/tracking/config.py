@@ -148,13 +148,19 @@ _DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, gate=True, motion=True, iou_mo
                    gate_base=1.0, gate_growth=0.1, gate_new=2.0, birth_score=0.5, min_hits=1,
                    keep_alive=8,
                    # with embeddings (the bundled synthetic embedder: same object ~0.3 apart
-                   # frame to frame, other objects of the class ~2.3, 5th percentile 1.3):
-                   # pairs beyond D = 2 are vetoed, pairs within it skip the gate, min_iou and
-                   # area ratio (partial masks of occluded objects move their centre and area)
-                   # and re-identify tracks unseen up to 60 frames; a pair is taken only if its
-                   # cost -sim is below 2.5 (else both stay unmatched). Tuned on `motskit synth
-                   # --scenario crossing --seed 202` (4 x 80 frames), tested on seed 101.
-                   emb_max_dist=2.0, emb_close=2.0, emb_close_gate=0.0, emb_cost_limit=2.5,
+                   # frame to frame, 95th percentile 0.85; other objects of the class ~2.3,
+                   # 5th percentile 1.3): pairs beyond D = 2 are vetoed; "close" pairs, D <= 1,
+                   # skip the gate, min_iou and area ratio (partial masks of occluded objects
+                   # move their centre and area) and re-identify tracks unseen up to 60
+                   # frames; a pair is taken only if its cost -sim is below 2.5 (else both
+                   # stay unmatched). First tuned on GT masks of `motskit synth --scenario
+                   # crossing --seed 202`, with emb_close 2; on the bundled segmenter's own
+                   # detections (long driving sequences, 4 x 150 frames, ego-prob 0.5) that let
+                   # wrong pairs skip the gate: emb_close 1 gave mean HOTA 34.7 -> 39.2 (seed 5)
+                   # and 40.0 -> 47.0 (seed 6), where it was chosen, and 36.7 -> 41.7 on seed 7
+                   # (geometry only: 37.5, 41.5, 39.2); crossing GT masks: AssA 0.898 -> 0.913
+                   # (seed 202), 0.858 -> 0.898 (seed 101), IDS 41 -> 154 and 55 -> 137.
+                   emb_max_dist=2.0, emb_close=1.0, emb_close_gate=0.0, emb_cost_limit=2.5,
                    reid_keep_alive=60,
                    # offline (motskit associate): tracks that end are joined to tracks starting
                    # 1-3 frames later when both extrapolate onto each other. Geometry only, on
