@@ -23,6 +23,14 @@
 # 0.206; seed-1 0.573 (car 0.733, pedestrian 0.413) -- no better than the committed
 # checkpoint (0.601 / 0.597), which stays: 10% more iterations are within the run-to-run
 # spread, and a lower training loss did not carry over to held-out AP.
+# 2026-12-13 (the same machine ran 2.7x slower: the step alone 0.41-0.46 s/it): this recipe
+# with max_minutes 12, 1512 iterations: val AP50 0.282; the same with ema_decay 0.998 (1424
+# iterations): 0.217 -- weight averaging does not help a short cosine-to-zero run, so it stays
+# off. From the committed checkpoint, 600 iterations (init_weights, lr 1e-3 cosine) of these
+# crops: 0.635 on every 3rd val frame (as is: 0.620); of crops at scale 1.33-1.67 tested at
+# 1440x432 with grids x2.25: 0.496. Train split (every 7th frame) 0.628 vs val 0.601: not
+# overfitting; without any false positive AP50 would be 0.71 (recall-bound: the missed GT
+# mostly have a detection with IoU 0.1-0.5, small or occluded objects).
 # Result of the committed checkpoint (measured 2026-12-12, this recipe as written, run
 # 20:55-21:25 UTC on the 2-core CPU with nothing else running, load 1.9-2.0 = the run's 2
 # threads): 6878 iterations (11 epochs; crops from iteration 3780, epoch 7) in 1740 s of
