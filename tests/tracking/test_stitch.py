@@ -75,6 +75,20 @@ def test_max_gap_classes_and_off():
     assert stitch(near, cfg(stitch_max_gap=0), 22) is near
 
 
+def test_classes_without_stitching_decode_no_masks(monkeypatch):
+    import sys
+
+    st = sys.modules["motskit.tracking.stitch"]  # the package exports the function under the same name
+    decoded = []
+    real = st.mk.decode
+    monkeypatch.setattr(st.mk, "decode", lambda rles, shape: decoded.append(len(rles)) or real(rles, shape))
+    mixed = frames_of([(1001, 1, moving(0, 10)), (1002, 1, moving(14, 22)), (2001, 2, moving(0, 22))], 22)
+    assert stitch_links(mixed, cfg(stitch_max_gap=0), 22) == {} and decoded == []
+    only_car = TrackerConfig(car=cfg().car, pedestrian=cfg(stitch_max_gap=0).pedestrian)
+    assert stitch_links(mixed, only_car, 22) == {1002: 1001}
+    assert sum(decoded) == 10 + 8  # the car masks only, not the 22 pedestrian ones
+
+
 def test_overlapping_tracks_are_never_joined_and_each_gets_one_partner():
     # B starts before A ends (both seen at frame 9): never one object
     ov = frames_of([(1001, 1, moving(0, 10)), (1002, 1, moving(9, 20))], 20)

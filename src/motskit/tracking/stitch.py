@@ -33,13 +33,16 @@ from motskit.tracking.config import TrackerConfig
 TRACKED = (CAR, PEDESTRIAN)
 
 
-def _observations(frames: dict[int, Detections]):
-    """{id: (cls, t (n,), centre (n, 2), size (n,))} in frame order."""
+def _observations(frames: dict[int, Detections], classes):
+    """{id: (cls, t (n,), centre (n, 2), size (n,))} in frame order, for tracks of `classes`."""
     obs: dict[int, list] = {}
     for t in sorted(frames):
         d = frames[t]
-        if not len(d):
+        keep = np.isin(d.classes, classes)
+        if not keep.any():
             continue
+        if not keep.all():
+            d = d.select(keep)
         rles = d.get_rles()
         cen = mk.mask_centres(mk.decode(rles, (d.height, d.width))).astype(np.float64)
         size = np.sqrt(np.maximum(mk.rle_area(rles), 1).astype(np.float64))
@@ -79,12 +82,13 @@ def _velocity(ts: np.ndarray, cs: np.ndarray):
 
 def stitch_links(frames: dict[int, Detections], config: TrackerConfig, num_frames: int) -> dict[int, int]:
     """{later id: earlier id} for every stitched pair (see the module docstring)."""
-    obs = _observations(frames)
     links: dict[int, int] = {}
-    for c in TRACKED:
+    on = [c for c in TRACKED if config.params(c).stitch_max_gap > 0]
+    if not on:  # e.g. the pointtrack / paper presets: no masks to decode
+        return links
+    obs = _observations(frames, on)
+    for c in on:
         p = config.params(c)
-        if p.stitch_max_gap <= 0:
-            continue
         ids = sorted(i for i, o in obs.items() if o[0] == c)
         if len(ids) < 2:
             continue
