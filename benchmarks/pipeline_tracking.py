@@ -40,7 +40,8 @@ from motskit.tracking.associate_files import associate_dir
 ROWS = [
     ("default, geometry only", "default", None, False),
     ("default + embedder", "default", None, True),
-    ("default + embedder, emb_close 2 (before)", "default", {"emb_close": 2.0}, True),
+    ("default + embedder, flow_fallback off", "default", {"flow_fallback": False}, True),
+    ("default + embedder, emb_close 2", "default", {"emb_close": 2.0}, True),
     ("pointtrack + embedder", "pointtrack", None, True),
 ]
 METRICS = ("HOTA", "AssA", "DetA", "sMOTSA", "IDS", "IDF1")

@@ -21,6 +21,7 @@ car:
   birth_flow: 3
   coast_flow: 3
   coast_flow_velocity: 0.0
+  flow_fallback: true
   keep_alive: 10
   birth_score: 0.5
   match_score: 0.0
@@ -58,6 +59,7 @@ pedestrian:
   birth_flow: 0
   coast_flow: 0
   coast_flow_velocity: 0.0
+  flow_fallback: false
   keep_alive: 8
   birth_score: 0.5
   match_score: 0.0

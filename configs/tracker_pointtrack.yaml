@@ -21,6 +21,7 @@ car:
   birth_flow: 0
   coast_flow: 0
   coast_flow_velocity: 0.0
+  flow_fallback: false
   keep_alive: 30
   birth_score: 0.0
   match_score: 0.0
@@ -58,6 +59,7 @@ pedestrian:
   birth_flow: 0
   coast_flow: 0
   coast_flow_velocity: 0.0
+  flow_fallback: false
   keep_alive: 30
   birth_score: 0.0
   match_score: 0.0

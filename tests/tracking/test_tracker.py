@@ -130,6 +130,27 @@ def test_birth_flow_new_track_starts_with_the_median_image_motion(birth_flow, sa
     assert ids_of(out) == [1001, 1002, 1003, 1004 if same else 1005]
 
 
+@pytest.mark.parametrize("fallback,d_step,a_stops,ids", [
+    (False, 0, False, [1001, 1002, 1003, 1005]),  # D born with the flow (8, 0) but parked: 8 px off
+    (True, 0, False, [1001, 1002, 1003, 1004]),   # flow_fallback: its unmoved position is in the gate
+    (True, 8, False, [1001, 1002, 1003, 1004]),   # a D that moves with the flow is still found
+    (True, 8, True, [1002, 1003, 1004, 1005]),    # A (seen 3 times: its own velocity) gets no fallback
+])
+def test_flow_fallback_gates_a_track_seen_once_at_its_last_position_too(fallback, d_step, a_stops, ids):
+    # A, B, C (10x10) move +4, then +8, +8 px/frame (velocity EMA 4, 6, 7); D (10x10) appears in
+    # frame 2 and is born with that frame's flow (8, 0) as velocity; in frame 3 it moves by
+    # d_step. Gate 0.5 size = 5 px. If A stops dead in frame 3 it is 6 px from its prediction
+    tr = Tracker(cfg(gate=True, gate_base=0.5, gate_new=0.5, gate_growth=0.0, motion=True, iou_motion=True,
+                     birth_flow=3, flow_fallback=fallback))
+    tr.update(frame([(10, 5, 1), (40, 5, 1), (80, 5, 1)]))
+    tr.update(frame([(14, 5, 1), (44, 5, 1), (84, 5, 1)]))
+    tr.update(frame([(22, 5, 1), (52, 5, 1), (92, 5, 1), (10, 30, 1)]))
+    (d,) = [x for x in tr.tracks if x.track_id == 1004]
+    assert d.velocity == (8.0, 0.0) and d.hits == 1
+    out = tr.update(frame([(22 if a_stops else 30, 5, 1), (60, 5, 1), (100, 5, 1), (10 + d_step, 30, 1)]))
+    assert sorted(ids_of(out)) == ids
+
+
 def test_birth_flow_counts_only_tracks_seen_in_the_previous_frame():
     # B is matched after a 2-frame gap: its displacement is not a one-frame flow sample, so
     # only A and C count (2 < birth_flow 3) and the new track D gets no velocity

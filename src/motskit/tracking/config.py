@@ -84,6 +84,10 @@ class ClassParams:
     # unmatched, and coast_flow_velocity times it is added to their velocity (0: off)
     coast_flow: int = 0
     coast_flow_velocity: float = 0.0
+    # a track born in the previous frame moves at the flow's guess (birth_flow), not at a
+    # velocity of its own: it is also gated and overlapped at its last position, the closer
+    # distance and the larger IoU counting
+    flow_fallback: bool = False
     # lifecycle
     keep_alive: int = 30  # unmatched tracks stay matchable this many frames
     birth_score: float = 0.0  # unmatched detections start a track if score >= this
@@ -178,9 +182,17 @@ _DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, gate=True, motion=True, iou_mo
 # prediction error of the tracks just matched (camera motion; position only: carrying it
 # into the velocity lost 0.4-0.7 HOTA on the tune set): tune HOTA 73.97 -> 74.09; with it the
 # velocity EMA goes back to the common 0.5 (0.3 / 0.4 / 0.5: 74.09 / 74.44 / 74.44).
+# Then flow_fallback: most misses of tracks born in the previous frame were tracks the flow's
+# guess sent the wrong way (the unmoved mask was within the gate); tune HOTA 74.44 -> 74.61,
+# IDS 234 -> 208 (report sequences: 69.45 -> 69.54, IDS 1025 -> 924). Looser rules all lost on both
+# splits: a second, distance-only stage for tracks lost >= 2 frames (wide gate; also only for
+# tracks with >= 10 hits), gating lost tracks at their last position too, a gate sized by the
+# larger of track and detection, a speed term in the gate, a gate that does not shrink with
+# the predicted scale, min_iou 0.02 / 0: they recover some fragmented tracks but join more
+# wrong pairs (report HOTA 67.5-69.3).
 _DEF_CAR = dict(_DEF_COMMON, iou_weight=0.74 / 1.0091, threshold=0.8166 / 1.0091 - 8.8102,
                 min_iou=0.05, gate_max_area_ratio=0.0, birth_flow=3, keep_alive=10, gate_growth=0.0,
-                centre_weight=0.0, cost_limit=0.05, coast_flow=3)
+                centre_weight=0.0, cost_limit=0.05, coast_flow=3, flow_fallback=True)
 _DEF_PED = dict(_DEF_COMMON, iou_weight=0.54 / 1.3438, threshold=0.4799 / 1.3438 - 9.4471,
                 min_iou=0.0, gate_max_area_ratio=3.0)
 

@@ -222,6 +222,14 @@ class Tracker:
                 shift = np.round(d).astype(np.int64)
         dc = centres[di]
         dist = np.sqrt(((dc[:, None, :] - pc[None, :, :]) ** 2).sum(-1))
+        gi = None  # flow_fallback: tracks born in the previous frame, moved by the flow's guess
+        if p.flow_fallback and shift is not None:
+            gi = np.flatnonzero(has_v & (gap == 1) & np.fromiter((tr.hits == 1 for tr in tracks), dtype=bool, count=m))
+            if len(gi):
+                still = np.sqrt(((dc[:, None, :] - tc[None, gi, :]) ** 2).sum(-1))
+                dist[:, gi] = np.minimum(dist[:, gi], still)
+            else:
+                gi = None
         dists = None
         if emb is not None:
             tem = [tr.embedding for tr in tracks]
@@ -258,6 +266,10 @@ class Tracker:
         iou = A.pairwise_iou([crops[k] for k in di], boxes[di], areas[di], [tr.crop for tr in tracks],
                              tb, ta.astype(np.int64), shift, candidates=valid,
                              at_least=None if need is None else np.where(need, p.min_iou, 0.0))
+        if gi is not None:  # ... and overlapped with their unmoved mask
+            iou[:, gi] = np.maximum(iou[:, gi], A.pairwise_iou(
+                [crops[k] for k in di], boxes[di], areas[di], [tracks[j].crop for j in gi], tb[gi],
+                ta[gi].astype(np.int64), None, candidates=valid[:, gi]))
         sim = A.similarity(p, iou, dists, dist / np.maximum(psize, 1.0)[None, :])
         valid &= sim > p.threshold
         if need is not None:
