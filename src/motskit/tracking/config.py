@@ -19,7 +19,9 @@ sim > threshold, IoU >= min_iou and (if gate) it passes the centre-of-mass gate:
 size_j = sqrt(mask area), gap = frames since the track was last seen.
 With birth_flow, a new track starts with the frame's image flow as its velocity (under
 camera motion everything moves by about the same amount, so a track seen once is already
-predicted where the flow takes it, and gated with gate_base). With coast_flow, tracks left
+predicted where the flow takes it, and gated with gate_base; with flow_fallback it is also
+gated and overlapped at its unmoved position in the next frame, as the flow is only a guess
+for it). With coast_flow, tracks left
 unmatched are moved by the median prediction error of the tracks just matched (what the
 camera's motion changed this frame), so a track occluded while the camera turns or brakes
 is predicted where the rest of the scene went. With cost_limit (geometry-only;
