@@ -21,10 +21,9 @@ With birth_flow, a new track starts with the frame's image flow as its velocity 
 camera motion everything moves by about the same amount, so a track seen once is already
 predicted where the flow takes it, and gated with gate_base; with flow_fallback it is also
 gated and overlapped at its unmoved position in the next frame, as the flow is only a guess
-for it). With coast_flow, tracks left
-unmatched are moved by the median prediction error of the tracks just matched (what the
-camera's motion changed this frame), so a track occluded while the camera turns or brakes
-is predicted where the rest of the scene went. With cost_limit (geometry-only;
+for it). With coast_flow, tracks left unmatched are moved by the median prediction error of
+the tracks just matched (what the camera's motion changed this frame), so a track occluded
+while the camera turns or brakes is predicted where the rest of the scene went. With cost_limit (geometry-only;
 emb_cost_limit with embeddings) a pair is assigned only if its cost -sim is below the limit
 against both staying unmatched, so the Hungarian method never forces a chain of poor valid
 pairs just to match one more row. The stitch_* parameters are offline only (tracking from
