@@ -23,10 +23,10 @@ predicted where the flow takes it, and gated with gate_base; with flow_fallback 
 gated and overlapped at its unmoved position in the next frame, as the flow is only a guess
 for it). With coast_flow, tracks left unmatched are moved by the median prediction error of
 the tracks just matched (what the camera's motion changed this frame), so a track occluded
-while the camera turns or brakes is predicted where the rest of the scene went. With cost_limit (geometry-only;
-emb_cost_limit with embeddings) a pair is assigned only if its cost -sim is below the limit
-against both staying unmatched, so the Hungarian method never forces a chain of poor valid
-pairs just to match one more row. The stitch_* parameters are offline only (tracking from
+while the camera turns or brakes is predicted where the rest of the scene went. With
+cost_limit (geometry-only; emb_cost_limit with embeddings) a pair is assigned only if its
+cost -sim is below the limit against both staying unmatched, so the Hungarian method never
+forces a chain of poor valid pairs just to match one more row. The stitch_* parameters are offline only (tracking from
 files, `motskit associate`; the streaming Tracker never reads them): see
 motskit.tracking.stitch.
 
@@ -185,12 +185,13 @@ _DEF_COMMON = dict(emb_scale=1.0, emb_offset=0.0, gate=True, motion=True, iou_mo
 # velocity EMA goes back to the common 0.5 (0.3 / 0.4 / 0.5: 74.09 / 74.44 / 74.44).
 # Then flow_fallback: most misses of tracks born in the previous frame were tracks the flow's
 # guess sent the wrong way (the unmoved mask was within the gate); tune HOTA 74.44 -> 74.61,
-# IDS 234 -> 208 (report sequences: 69.45 -> 69.54, IDS 1025 -> 924). Looser rules all lost on both
-# splits: a second, distance-only stage for tracks lost >= 2 frames (wide gate; also only for
-# tracks with >= 10 hits), gating lost tracks at their last position too, a gate sized by the
-# larger of track and detection, a speed term in the gate, a gate that does not shrink with
-# the predicted scale, min_iou 0.02 / 0: they recover some fragmented tracks but join more
-# wrong pairs (report HOTA 67.5-69.3).
+# IDS 234 -> 208 (report sequences: 69.45 -> 69.54, IDS 1025 -> 924). Looser rules all lost
+# on both splits: a second, distance-only stage for tracks lost >= 2 frames (wide gate; also
+# only for tracks with >= 10 hits), gating lost tracks at their last position too, a gate
+# sized by the larger of track and detection, a speed term in the gate, a gate that does not
+# shrink with the predicted scale, min_iou 0.02 / 0, max_predict_gap 3 / 5, velocity
+# momentum 0.7: they recover some fragmented tracks but join more wrong pairs (report HOTA
+# 67.5-69.3).
 _DEF_CAR = dict(_DEF_COMMON, iou_weight=0.74 / 1.0091, threshold=0.8166 / 1.0091 - 8.8102,
                 min_iou=0.05, gate_max_area_ratio=0.0, birth_flow=3, keep_alive=10, gate_growth=0.0,
                 centre_weight=0.0, cost_limit=0.05, coast_flow=3, flow_fallback=True)

@@ -224,7 +224,8 @@ class Tracker:
         dist = np.sqrt(((dc[:, None, :] - pc[None, :, :]) ** 2).sum(-1))
         gi = None  # flow_fallback: tracks born in the previous frame, moved by the flow's guess
         if p.flow_fallback and shift is not None:
-            gi = np.flatnonzero(has_v & (gap == 1) & np.fromiter((tr.hits == 1 for tr in tracks), dtype=bool, count=m))
+            once = np.fromiter((tr.hits == 1 for tr in tracks), dtype=bool, count=m)
+            gi = np.flatnonzero(has_v & (gap == 1) & once)
             if len(gi):
                 still = np.sqrt(((dc[:, None, :] - tc[None, gi, :]) ** 2).sum(-1))
                 dist[:, gi] = np.minimum(dist[:, gi], still)

@@ -253,8 +253,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
           progress: bool = True) -> dict:
     """Train; returns {'checkpoint': path of the inference checkpoint, 'iterations', 'epochs',
     'last': last logged losses, 'seconds', 'model': the trained module, with the averaged
-    weights when ema_decay > 0}. Under torchrun every
-    rank calls this."""
+    weights when ema_decay > 0}. Under torchrun every rank calls this."""
     from motskit.models.solov2.model import SOLOv2  # the model engineer's module
 
     out = Path(out)
