@@ -1,51 +1,64 @@
-"""Association benchmark on real trajectories (PointTrack's KITTI MOTS test-set output).
+"""Association benchmark on real trajectories (PointTrack's KITTI MOTS test-set output), masks only.
 
-Pseudo ground truth: PointTrack's masks with its ids split into clean tracklets wherever
-the id jumps (the files reuse ids for other objects, across gaps and even between
-consecutive frames): a link survives only if the gap is <= 10 frames and the centre of mass
-lies within 1 x gap x sqrt(area) of the tracklet's constant-velocity prediction (2x for a
-tracklet's second mask) or within 0.5 x gap x sqrt(area) of its last centre (a noisy last
-velocity must not cut an object that barely moved). Detections: the pseudo-GT damaged as a detector
-would -- missed masks, occlusion gaps of several frames, a few pixels of jitter (masks
-shifted), false positives (real masks from other frames, moved, living 1-3 frames) with
-overlapping score ranges -- ids stripped. Each tracker re-tracks the detections (geometry
-only: no images) and is scored against the pseudo-GT with motskit.eval (TrackEval when
-motskit.eval is not importable). The oracle outputs the same detections with the true ids.
-`default` is the streaming tracker, frame by frame (what a robot gets); `default+stitch` is
-the same preset as `motskit associate` runs it on files: tracked, then stitched offline
-(motskit.tracking.stitch), which may use later frames.
+Pseudo ground truth: PointTrack's masks with its ids split into clean tracklets wherever the id
+jumps to another object. The linking rule is deliberately not a tracker's gate: two successive
+appearances of an id (gap g <= 10 frames) stay one tracklet when their masks overlap
+(IoU >= 0.05) or their centres of mass lie within (1 + 0.5 (g - 1)) x the larger sqrt(area)
+of the two; no velocity, no prediction (`pseudo_gt`).
 
-Sequences are split: `default` was tuned on the TUNE sequences only; the tables report the
-others (REPORT). Timings: tracker.update per frame with masks already decoded (decoding
-reported separately), split into `feat ms` (mask crops, areas, centres of mass: touches every
-mask pixel), `assoc ms` (prediction, gate, mask IoU, Hungarian, track update, births) and
-`out ms` (the reported masks made disjoint), and `stitch ms` (the offline pass, per frame of
-the sequence, masks decoded again); a dense run overlays four car sequences for ~30 masks
-per frame (`--timing-only` runs just that).
+Detections: the pseudo-GT damaged as a detector would, by one of several damage PROFILES
+(missed masks, occlusion bursts of up to 20 frames, jitter of up to 4 px with erosion /
+dilation, false positives -- real masks from other frames, moved, living 1-4 frames -- whose
+scores overlap the true ones), each with several seeds; ids stripped. Each tracker re-tracks
+the detections (geometry only: no images) and is scored against the pseudo-GT with
+motskit.eval. Two oracles output the same detections with the true ids: `oracle` keeps every
+false positive (each its own id), `clean-oracle` drops them; rows give HOTA and AssA as a
+fraction of the clean oracle.
 
-    python benchmarks/association.py [--quick] [--split report|tune|all] [--timing-only] [--json FILE]
+Splits: TUNE sequences (benchmarks/tune_tracker.py chooses rules on them, on the TUNE_PROFILES
+only) and REPORT sequences (every profile); report rows are never read while choosing.
+
+Peers (`--peers DIR`, BoxMOT installed apart with `pip install --target DIR --no-deps
+boxmot==25.0.0 filterpy==1.4.5 lapx==0.11.1 rich markdown-it-py mdurl`; motskit never imports
+it): ByteTrack, OC-SORT, Deep OC-SORT (no embeddings), BoT-SORT (no ReID, no CMC), BoostTrack
+(no embeddings, no CMC), HybridSORT (no embeddings, no CMC: there are no images), fed each
+mask's tight box and score; a peer's output row carries its input detection's index in the
+last column, so the track keeps that detection's mask. Frame rate 10. Two settings: the
+package defaults (`:defaults`) and one fixed in advance for KITTI (`:kitti`: min_hits 1,
+track_buffer / max_age 90, det_thresh 0.5, BoostTrack's aspect-ratio filter off).
+
+    python benchmarks/association.py [--quick] [--split report|tune] [--profiles ...] [--seeds 0 1 2]
+                                     [--peers /tmp/boxmot_site] [--timing]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
+import contextlib
+import dataclasses
+import io
+import logging
 import sys
-import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
+from pycocotools import mask as mask_utils
 
+from motskit import config as cfgmod
 from motskit.data import kitti_mots
 from motskit.data import masks as mk
 from motskit.data.containers import Detections, Sequence
 from motskit.tracking import Tracker, TrackerConfig, load_tracker_config
-from motskit.tracking.config import ClassParams
+from motskit.tracking import rle
 from motskit.tracking.stitch import stitch
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+import _harness as H  # noqa: E402
+
 DEFAULT_ROOT = REPO.parent / "shared" / "data" / "real" / "pointtrack_kitti_mots_test"
 CLASSES = {"car": 1, "pedestrian": 2}
 TUNE = {"car": ["0000", "0001", "0002", "0003", "0004", "0005"],
@@ -53,72 +66,108 @@ TUNE = {"car": ["0000", "0001", "0002", "0003", "0004", "0005"],
 METRICS = ("HOTA", "AssA", "DetA", "sMOTSA", "IDS", "IDF1")
 
 
-def baseline_config() -> TrackerConfig:
-    """IoU-only Hungarian: last-mask IoU >= 0.3, immediate birth, keep-alive 30, no gate."""
-    p = dict(emb_scale=0.0, emb_offset=0.0, iou_weight=1.0, threshold=0.0, min_iou=0.3, keep_alive=30)
-    return TrackerConfig(car=ClassParams(**p), pedestrian=ClassParams(**p))
+@dataclass(frozen=True)
+class Profile:
+    miss: float  # probability a true mask is missed
+    burst_prob: float  # probability a tracklet gets an occlusion burst
+    burst: tuple  # (min, max) frames of a burst
+    jitter: float  # sigma of the mask shift in px, clipped to +-4
+    morph: float  # probability a mask is eroded or dilated by 1-2 px
+    fp_rate: float  # false positives started per true mask per frame
+    fp_score: tuple  # score range of false positives
+    tp_score: tuple  # score range of true masks
 
 
-# ---- data ----------------------------------------------------------------------------
+PROFILES = {
+    "light": Profile(0.05, 0.2, (2, 5), 1.0, 0.1, 0.03, (0.2, 0.6), (0.4, 1.0)),
+    "occlusion": Profile(0.10, 0.5, (3, 20), 2.0, 0.2, 0.05, (0.3, 0.8), (0.35, 1.0)),
+    "noisy": Profile(0.20, 0.3, (2, 10), 4.0, 0.5, 0.10, (0.3, 0.9), (0.3, 1.0)),
+    "fp-heavy": Profile(0.05, 0.3, (3, 10), 2.0, 0.3, 0.20, (0.4, 0.95), (0.4, 1.0)),
+}
+TUNE_PROFILES = ("light", "noisy")
 
 
-def pseudo_gt(seq: Sequence, cls: int, link_gap: int = 10, link_jump: float = 1.0,
-              first_jump: float = 2.0, still_jump: float = 0.5) -> Sequence:
-    """Split PointTrack's ids into clean tracklets with fresh ids (cls*1000 + k, or beyond).
+# ---- data ---------------------------------------------------------------------------------
 
-    The files reuse ids, across gaps and even between consecutive frames, for other objects.
-    Two successive appearances of one id (gap g frames) stay one tracklet only if
-    g <= link_gap and the centre of mass lies within link_jump * g * sqrt(area) of where the
-    tracklet's last step velocity puts it, or within still_jump * g * sqrt(area) of the last
-    centre (first_jump * g * sqrt(area) of the last centre when the tracklet has only one
-    mask so far). sqrt(area) is the new mask's.
-    """
+
+def pseudo_gt(seq: Sequence, cls: int, link_gap: int = 10, link_iou: float = 0.05, jump: float = 1.0,
+              jump_growth: float = 0.5) -> Sequence:
+    """Split PointTrack's ids into clean tracklets with fresh ids (cls*1000 + k, or beyond): an
+    appearance continues its id's tracklet when the gap g <= link_gap and the two masks have
+    IoU >= link_iou or centres within (jump + jump_growth (g - 1)) x the larger sqrt(area)."""
     last: dict[int, tuple] = {}
     k = 0
     frames = {}
     for t in sorted(seq.frames):
         d = seq.frames[t]
-        cen = mk.mask_centres(mk.decode(d.rles, (d.height, d.width))).astype(np.float64)
-        area = mk.rle_area(d.rles)
+        _, _, area, cen = rle.crops(d.rles)
+        size = np.sqrt(np.maximum(area, 1).astype(np.float64))
         ids = np.zeros(len(d), dtype=np.int64)
         for j, oid in enumerate(d.ids):
             oid = int(oid)
             prev = last.get(oid)
-            link, vel = False, None
+            link = False
             if prev is not None:
-                pt, pc, pa, pid, pv = prev
+                pt, prle, pc, ps, pid = prev
                 g = t - pt
-                size = np.sqrt(max(pa, 1))
-                still = np.linalg.norm(cen[j] - pc)
-                if pv is None:
-                    link = g <= link_gap and still <= first_jump * g * size
-                else:
-                    link = g <= link_gap and (np.linalg.norm(cen[j] - pc - pv * g) <= link_jump * g * size
-                                              or still <= still_jump * g * size)
-                vel = (cen[j] - pc) / g
+                if g <= link_gap:
+                    near = np.linalg.norm(cen[j] - pc) <= (jump + jump_growth * (g - 1)) * max(ps, size[j])
+                    link = near or mk.rle_iou([d.rles[j]], [prle])[0, 0] >= link_iou
             if link:
-                ids[j] = prev[3]
+                ids[j] = prev[4]
             else:
                 k += 1
                 ids[j] = cls * 1000 + k if k < 1000 else cls * 100000 + k
-                vel = None
-            last[oid] = (t, cen[j], area[j], ids[j], vel)
+            last[oid] = (t, d.rles[j], cen[j], size[j], ids[j])
         frames[t] = Detections(d.height, d.width, d.classes, d.scores, ids, rles=list(d.rles))
     return Sequence(seq.name, seq.height, seq.width, frames, seq.num_frames)
 
 
-def _shift(bm: np.ndarray, dx: int, dy: int) -> np.ndarray:
-    out = np.zeros_like(bm)
-    h, w = bm.shape
-    ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
-    xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
-    out[yd, xd] = bm[ys, xs]
-    return out
+_KERNELS = {r: cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)) for r in (1, 2)}
 
 
-def damage(gt: Sequence, cls: int, rng: np.random.Generator, a) -> Sequence:
-    """Detections with true ids kept in .ids (FPs: -1 - k); the caller strips them."""
-    # occlusion gaps: per tracklet, with prob gap_prob, drop a run of gap_min..gap_max frames
+def _moved(out: np.ndarray, crop: np.ndarray, box, dx: int, dy: int, morph: int) -> None:
+    """Write the mask crop (inside box) into the empty frame `out` (h, w), moved by (dx, dy)
+    and eroded (morph < 0) or dilated (> 0) by |morph| px."""
+    h, w = out.shape
+    if not crop.size:
+        return
+    m = 3
+    c = np.pad(crop.astype(np.uint8), m)
+    if morph:
+        c = (cv2.dilate if morph > 0 else cv2.erode)(c, _KERNELS[abs(morph)])
+    ty0, tx0 = int(box[1]) - m + dy, int(box[0]) - m + dx
+    sy0, sx0 = max(0, -ty0), max(0, -tx0)
+    ty1, tx1 = min(ty0 + c.shape[0], h), min(tx0 + c.shape[1], w)
+    ty0, tx0 = max(ty0, 0), max(tx0, 0)
+    if ty1 > ty0 and tx1 > tx0:
+        out[ty0:ty1, tx0:tx1] = c[sy0:sy0 + ty1 - ty0, sx0:sx0 + tx1 - tx0] > 0
+
+
+def _encode(items, h: int, w: int) -> list[dict]:
+    """RLEs of [(crop, box, dx, dy, morph)], written straight into pycocotools' Fortran layout."""
+    full = np.zeros((h, w, len(items)), np.uint8, order="F")
+    for k, it in enumerate(items):
+        _moved(full[:, :, k], *it)
+    rles = mask_utils.encode(full)
+    for r in rles:
+        r["counts"] = r["counts"].decode("ascii")
+    return rles
+
+
+def disjoint(d: Detections) -> Detections:
+    """d with overlaps resolved on box crops (higher score wins), empty masks dropped."""
+    crops, boxes, area, _ = rle.crops(d.rles)
+    keep = np.flatnonzero(area > 0)
+    d = Detections(d.height, d.width, d.classes[keep], d.scores[keep], d.ids[keep], rles=[d.rles[i] for i in keep])
+    if len(d) < 2:
+        return d
+    idx = np.arange(len(d))
+    return Tracker._disjoint(d, idx, idx, [crops[i] for i in keep], boxes[keep])
+
+
+def damage(gt: Sequence, cls: int, rng: np.random.Generator, p: Profile) -> Sequence:
+    """Detections with true ids kept in .ids (false positives: -1 - k); the caller strips them."""
     occ: dict[int, list[int]] = {}
     for t in sorted(gt.frames):
         for oid in gt.frames[t].ids:
@@ -126,257 +175,348 @@ def damage(gt: Sequence, cls: int, rng: np.random.Generator, a) -> Sequence:
     drop = set()
     for oid in sorted(occ):
         fr = occ[oid]
-        if len(fr) >= a.gap_max + 4 and rng.random() < a.gap_prob:
-            L = int(rng.integers(a.gap_min, a.gap_max + 1))
-            s = int(rng.integers(2, len(fr) - L - 1))
-            drop.update((oid, t) for t in fr[s:s + L])
+        if len(fr) >= p.burst[0] + 4 and rng.random() < p.burst_prob:
+            n = int(rng.integers(p.burst[0], min(p.burst[1], len(fr) - 4) + 1))
+            s = int(rng.integers(2, len(fr) - n - 1))
+            drop.update((oid, t) for t in fr[s:s + n])
     pool = [(t, k) for t in sorted(gt.frames) for k in range(len(gt.frames[t]))]
     frames: dict[int, Detections] = {}
-    fp_live: list[list] = []  # [bitmap, frames_left, score]
+    fp_live: list[list] = []  # [crop, box, frames left, score, index]
     nfp = 0
     h, w = gt.height, gt.width
+
+    def noise():
+        dx, dy = np.clip(np.round(rng.normal(0, p.jitter, 2)), -4, 4).astype(int)
+        morph = 0
+        if rng.random() < p.morph:
+            morph = int(rng.choice([-2, -1, 1, 2]))
+        return int(dx), int(dy), morph
+
     for t in range(gt.num_frames):
         d = gt.frames.get(t)
-        bms, ids, scores = [], [], []
+        items, ids, scores = [], [], []
         if d is not None and len(d):
-            full = mk.decode(d.rles, (h, w))
+            crops, boxes, _, _ = rle.crops(d.rles)
             for k in range(len(d)):
                 oid = int(d.ids[k])
-                if (oid, t) in drop or rng.random() < a.miss:
+                if (oid, t) in drop or rng.random() < p.miss:
                     continue
-                dx, dy = np.clip(np.round(rng.normal(0, a.jitter, 2)), -3, 3).astype(int)
-                bms.append(_shift(full[k], int(dx), int(dy)))
+                items.append((crops[k], boxes[k], *noise()))
                 ids.append(oid)
-                scores.append(rng.uniform(0.5, 1.0))
+                scores.append(rng.uniform(*p.tp_score))
         n_true = 0 if d is None else len(d)
-        for _ in range(int(rng.poisson(a.fp_rate * max(n_true, 1)))):
+        for _ in range(int(rng.poisson(p.fp_rate * max(n_true, 1)))):
             tt, kk = pool[int(rng.integers(len(pool)))]
-            src = mk.decode([gt.frames[tt].rles[kk]], (h, w))[0]
-            dx, dy = int(rng.integers(-150, 151)), int(rng.integers(-40, 41))
-            fp_live.append([_shift(src, dx, dy), int(rng.integers(1, 4)), rng.uniform(0.2, 0.8), nfp])
+            src, sbox, _ = rle.crop(gt.frames[tt].rles[kk])
+            moved = sbox + np.tile([int(rng.integers(-150, 151)), int(rng.integers(-40, 41))], 2)
+            fp_live.append([src, moved, int(rng.integers(1, 5)), rng.uniform(*p.fp_score), nfp])
             nfp += 1
         for f in fp_live:
-            jx, jy = np.clip(np.round(rng.normal(0, a.jitter, 2)), -3, 3).astype(int)
-            bms.append(_shift(f[0], int(jx), int(jy)))
-            ids.append(-1 - f[3])
-            scores.append(f[2])
-            f[1] -= 1
-        fp_live = [f for f in fp_live if f[1] > 0]
-        keep = [i for i, b in enumerate(bms) if b.any()]
-        if keep:
-            bm = np.stack([bms[i] for i in keep])
-            frames[t] = Detections(h, w, np.full(len(keep), cls), np.array(scores)[keep],
-                                   np.array(ids)[keep], rles=mk.encode(bm))
+            items.append((f[0], f[1], *noise()))
+            ids.append(-1 - f[4])
+            scores.append(f[3])
+            f[2] -= 1
+        fp_live = [f for f in fp_live if f[2] > 0]
+        if items:
+            rles = _encode(items, h, w)
+            keep = np.flatnonzero(mask_utils.area(rles) > 0)
+            if len(keep):
+                frames[t] = Detections(h, w, np.full(len(keep), cls), np.array(scores)[keep], np.array(ids)[keep],
+                                       rles=[rles[i] for i in keep])
     return Sequence(gt.name, h, w, frames, gt.num_frames)
 
 
-# ---- tracking ------------------------------------------------------------------------
-
-
-def run_tracker(cfg: TrackerConfig, dets: Sequence, offline: bool = False):
-    """-> (frames with ids, (frames, 4) seconds of [features, associate, output, stitch] per
-    frame); offline: the tracks are then stitched (the sequence's stitch time spread evenly)."""
-    tr = Tracker(cfg)
-    out, times = {}, []
-    for t in range(dets.num_frames):
-        d = dets.frames.get(t)
-        if d is None:
-            d = Detections.empty(dets.height, dets.width)
-        inp = Detections(d.height, d.width, d.classes, d.scores, np.full(len(d), -1), rles=d.rles)
-        inp.get_bitmaps()  # decode (RLE -> bitmaps, boxes) outside the timed region
-        inp.boxes
-        res = tr.update(inp, frame=t)
-        times.append((tr.last_timing["features"], tr.last_timing["associate"], tr.last_timing["output"]))
-        if len(res):  # keep RLEs only: full-frame bitmaps of every frame would not fit in memory
-            out[t] = Detections(res.height, res.width, res.classes, res.scores, res.ids, rles=res.get_rles())
-    times = np.concatenate([np.array(times).reshape(-1, 3), np.zeros((len(times), 1))], axis=1)
-    if offline:
-        t0 = time.perf_counter()
-        out = stitch(out, cfg, dets.num_frames)
-        times[:, 3] = (time.perf_counter() - t0) / max(len(times), 1)
-    return out, times
-
-
-def oracle(dets: Sequence, cls: int):
-    out = {}
-    for t, d in dets.frames.items():
-        ids = d.ids.copy()
-        fp = ids < 0
-        ids[fp] = 10 ** 7 + (-ids[fp])  # each FP its own id
-        o = Detections(d.height, d.width, d.classes, d.scores, ids, rles=d.rles).disjoint()
-        out[t] = Detections(o.height, o.width, o.classes, o.scores, o.ids, rles=o.get_rles())
-    return out
-
-
-# ---- scoring -------------------------------------------------------------------------
-
-
-def score(gt: dict[str, Sequence], res: dict[str, dict], cls_name: str) -> dict:
-    seqs = {s: Sequence(s, gt[s].height, gt[s].width, res[s], gt[s].num_frames) for s in gt}
-    try:
-        from motskit.eval import evaluate  # noqa: F401
-    except ImportError:
-        evaluate = None
-    if evaluate is not None:
-        rep = evaluate(gt, seqs, classes=(cls_name,))
-        c = rep.combined[cls_name]
-        return {m: float(c[m]) for m in METRICS}
-    return _trackeval(gt, seqs, cls_name)
-
-
-def _trackeval(gt, seqs, cls_name) -> dict:
-    import trackeval
-
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        for s in gt:
-            kitti_mots.write_txt(tmp / "gt" / "label_02" / f"{s}.txt", gt[s].frames)
-            kitti_mots.write_txt(tmp / "trk" / "x" / "data" / f"{s}.txt", seqs[s].frames)
-        ds = trackeval.datasets.KittiMOTS({
-            "GT_FOLDER": str(tmp / "gt"), "TRACKERS_FOLDER": str(tmp / "trk"), "OUTPUT_FOLDER": str(tmp / "o"),
-            "TRACKERS_TO_EVAL": ["x"], "CLASSES_TO_EVAL": [cls_name], "PRINT_CONFIG": False,
-            "SEQ_INFO": {s: gt[s].num_frames for s in gt}})
-        ev = trackeval.Evaluator({"USE_PARALLEL": False, "PRINT_CONFIG": False, "PRINT_RESULTS": False,
-                                  "TIME_PROGRESS": False, "PLOT_CURVES": False, "OUTPUT_SUMMARY": False,
-                                  "OUTPUT_DETAILED": False, "LOG_ON_ERROR": None, "DISPLAY_LESS_PROGRESS": True,
-                                  "PRINT_ONLY_COMBINED": True, "OUTPUT_EMPTY_CLASSES": False})
-        import contextlib
-        import io
-
-        with contextlib.redirect_stdout(io.StringIO()):
-            r, _ = ev.evaluate([ds], [trackeval.metrics.HOTA(), trackeval.metrics.CLEAR({"THRESHOLD": 0.5}),
-                                      trackeval.metrics.Identity({"THRESHOLD": 0.5})])
-        c = r["KittiMOTS"]["x"]["COMBINED_SEQ"][cls_name]
-        return {"HOTA": float(np.mean(c["HOTA"]["HOTA"])), "AssA": float(np.mean(c["HOTA"]["AssA"])),
-                "DetA": float(np.mean(c["HOTA"]["DetA"])), "sMOTSA": float(c["CLEAR"]["sMOTA"]),
-                "IDS": float(c["CLEAR"]["IDSW"]), "IDF1": float(c["Identity"]["IDF1"])}
-
-
-# ---- main ----------------------------------------------------------------------------
-
-
-def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: int | None):
+def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: int | None) -> dict[str, Sequence]:
     cls = CLASSES[cls_name]
     out = {}
     for f in sorted((root / cls_name).glob("*.txt")):
         if names is not None and f.stem not in names:
             continue
         s = kitti_mots.read_txt(f, name=f.stem)
-        if not s.frames:
-            continue
         if max_frames is not None and s.num_frames > max_frames:
-            s = Sequence(s.name, s.height, s.width, {t: d for t, d in s.frames.items() if t < max_frames},
-                         max_frames)
-            if not s.frames:
-                continue
-        out[f.stem] = pseudo_gt(s, cls)
+            s = Sequence(s.name, s.height, s.width, {t: d for t, d in s.frames.items() if t < max_frames}, max_frames)
+        if s.frames:
+            out[f.stem] = pseudo_gt(s, cls)
     return out
 
 
-OFFLINE = "default+stitch"  # the default preset as `motskit associate` runs it: tracked, then stitched
+def split_names(root: Path, cls_name: str, split: str) -> list[str]:
+    names = sorted(p.stem for p in (root / cls_name).glob("*.txt"))
+    return [n for n in names if (n in TUNE[cls_name]) == (split == "tune")]
 
 
-def methods(extra: dict | None = None, offline: bool = True) -> dict:
-    """{name: (config, offline)}: the online trackers, then (offline) the stitched default."""
-    m = {"iou-baseline": (baseline_config(), False)}
-    for n in ("pointtrack", "paper", "default"):
-        m[n] = (load_tracker_config(n), False)
+def make_dets(gt: dict[str, Sequence], cls_name: str, profile: str, seed: int) -> dict[str, Sequence]:
+    rng = np.random.default_rng([seed, CLASSES[cls_name], list(PROFILES).index(profile)])
+    return {s: damage(gt[s], CLASSES[cls_name], rng, PROFILES[profile]) for s in gt}
+
+
+# ---- trackers ------------------------------------------------------------------------------
+
+
+def baseline_config() -> TrackerConfig:
+    """IoU-only Hungarian: last-mask IoU >= 0.3, immediate birth, keep-alive 30, no gate."""
+    sim = dict(emb_scale=0.0, emb_offset=0.0, iou_weight=1.0, threshold=0.0)
+    return cfgmod.from_dict(TrackerConfig, {"car": sim, "pedestrian": sim, "gate": {"min_iou": 0.3},
+                                            "lifecycle": {"keep_alive": 30}})
+
+
+def _stripped(d: Detections | None, h: int, w: int) -> Detections:
+    if d is None:
+        return Detections.empty(h, w)
+    return Detections(d.height, d.width, d.classes, d.scores, np.full(len(d), -1), rles=d.rles)
+
+
+def run_motskit(cfg: TrackerConfig, dets: Sequence, offline: bool = False):
+    """-> (frames with ids, mean ms per frame of update from RLE input)."""
+    tr = Tracker(cfg)
+    out, dt = {}, 0.0
+    for t in range(dets.num_frames):
+        inp = _stripped(dets.frames.get(t), dets.height, dets.width)
+        t0 = time.perf_counter()
+        res = tr.update(inp, frame=t)
+        dt += time.perf_counter() - t0
+        if len(res):
+            out[t] = Detections(res.height, res.width, res.classes, res.scores, res.ids, rles=res.get_rles())
     if offline:
-        m[OFFLINE] = (load_tracker_config("default"), True)
-    m.update(extra or {})
+        t0 = time.perf_counter()
+        out = stitch(out, cfg, dets.num_frames)
+        dt += time.perf_counter() - t0
+    return out, 1e3 * dt / max(dets.num_frames, 1)
+
+
+PEERS = {  # BoxMOT class, package defaults (embeddings / CMC off: no images), KITTI setting
+    "ByteTrack": ("ByteTrack", dict(frame_rate=10), dict(min_hits=1, track_buffer=90, track_thresh=0.5)),
+    "OC-SORT": ("OcSort", dict(), dict(min_hits=1, max_age=90, det_thresh=0.5)),
+    "DeepOCSORT": ("DeepOcSort", dict(use_embeddings=False, cmc_off=True),
+                   dict(min_hits=1, max_age=90, det_thresh=0.5)),
+    "BoT-SORT": ("BotSort", dict(use_embeddings=False, use_cmc=False, frame_rate=10),
+                 dict(min_hits=1, track_buffer=90, track_high_thresh=0.5)),
+    "BoostTrack": ("BoostTrack", dict(use_embeddings=False, use_cmc=False),
+                   dict(min_hits=1, max_age=90, det_thresh=0.5, aspect_ratio_thresh=1e9)),
+    "HybridSORT": ("HybridSort", dict(use_embeddings=False, cmc_method=None),
+                   dict(min_hits=1, max_age=90, det_thresh=0.5)),
+}
+
+
+def peer_factory(name: str, setting: str):
+    import boxmot
+
+    cls, defaults, kitti = PEERS[name]
+    kw = dict(defaults, **(kitti if setting == "kitti" else {}))
+    return lambda: getattr(boxmot, cls)(**kw)
+
+
+def run_peer(make, dets: Sequence, cls: int):
+    """A BoxMOT tracker on the masks' tight boxes; each output row keeps the mask of the input
+    detection its last column names; overlaps resolved by score, as motskit's output."""
+    tr = make()
+    img = np.zeros((dets.height, dets.width, 3), np.uint8)
+    out, dt = {}, 0.0
+    for t in range(dets.num_frames):
+        d = dets.frames.get(t)
+        n = 0 if d is None else len(d)
+        arr = np.zeros((n, 6), np.float32)
+        if n:
+            arr[:, :4] = mk.rle_boxes(d.rles)
+            arr[:, 4] = d.scores
+        t0 = time.perf_counter()
+        o = np.asarray(tr.update(arr, img))
+        dt += time.perf_counter() - t0
+        if n == 0 or o.size == 0:
+            continue
+        o = o.reshape(-1, o.shape[-1])
+        det_ind = o[:, -1].astype(np.int64)
+        ids = o[:, 4].astype(np.int64)
+        ok = (det_ind >= 0) & (det_ind < n)
+        _, first = np.unique(det_ind[ok], return_index=True)
+        rows = np.flatnonzero(ok)[first]
+        if not len(rows):
+            continue
+        k = det_ind[rows]
+        res = disjoint(Detections(d.height, d.width, np.full(len(k), cls), d.scores[k], cls * 100000 + ids[rows] + 1,
+                                  rles=[d.rles[i] for i in k]))
+        if len(res):
+            out[t] = res
+    return out, 1e3 * dt / max(dets.num_frames, 1)
+
+
+def oracle(dets: Sequence, clean: bool):
+    out = {}
+    for t, d in dets.frames.items():
+        ids = d.ids.copy()
+        fp = ids < 0
+        if clean:
+            d = d.select(~fp)
+            ids = ids[~fp]
+        else:
+            ids[fp] = 10 ** 7 + (-ids[fp])  # each false positive its own id
+        if not len(d):
+            continue
+        o = disjoint(Detections(d.height, d.width, d.classes, d.scores, ids, rles=d.get_rles()))
+        if len(o):
+            out[t] = o
+    return out, float("nan")
+
+
+def score(gt: dict[str, Sequence], res: dict[str, dict], cls_name: str) -> dict:
+    from motskit.eval import evaluate
+
+    seqs = {s: Sequence(s, gt[s].height, gt[s].width, res[s], gt[s].num_frames) for s in gt}
+    c = evaluate(gt, seqs, classes=(cls_name,), validate=False).combined[cls_name]
+    return {m: float(c[m]) for m in METRICS}
+
+
+def methods(peers: bool = False) -> dict:
+    """{name: callable(dets Sequence, cls) -> (frames, ms per frame)}."""
+    m = {"iou-baseline": lambda d, c: run_motskit(baseline_config(), d)}
+    for n in ("pointtrack", "paper", "default"):
+        m[n] = (lambda n: lambda d, c: run_motskit(load_tracker_config(n), d))(n)
+    m["default+stitch"] = lambda d, c: run_motskit(load_tracker_config("default"), d, offline=True)
+    if peers:
+        for name in PEERS:
+            for setting in ("defaults", "kitti"):
+                m[f"{name}:{setting}"] = (lambda mk_: lambda d, c: run_peer(mk_, d, c))(peer_factory(name, setting))
+    m["oracle"] = lambda d, c: oracle(d, clean=False)
+    m["clean-oracle"] = lambda d, c: oracle(d, clean=True)
     return m
 
 
-def run_class(cls_name, gt, dets, cfgs, with_oracle=True):
+def evaluate_methods(gt, dets, cls_name, meths: dict) -> dict[str, dict]:
     cls = CLASSES[cls_name]
     rows = {}
-    for name, cfg in cfgs.items():
-        cfg, offline = cfg if isinstance(cfg, tuple) else (cfg, False)
-        res, times = {}, []
+    for name, fn in meths.items():
+        res, ms = {}, []
         for s in gt:
-            r, tm = run_tracker(cfg, dets[s], offline)
+            with contextlib.redirect_stdout(io.StringIO()):
+                r, t = fn(dets[s], cls)
             res[s] = r
-            times.append(tm)
-        times = np.concatenate(times)
+            ms.append((t, dets[s].num_frames))
         row = score(gt, res, cls_name)
-        row["feat ms"] = 1e3 * float(times[:, 0].mean())
-        row["assoc ms"] = 1e3 * float(times[:, 1].mean())
-        row["out ms"] = 1e3 * float(times[:, 2].mean())
-        row["stitch ms"] = 1e3 * float(times[:, 3].mean())
+        nf = sum(n for _, n in ms)
+        row["ms_per_frame"] = float(sum(t * n for t, n in ms) / max(nf, 1))
         rows[name] = row
-    if with_oracle:
-        res = {s: oracle(dets[s], cls) for s in gt}
-        row = score(gt, res, cls_name)
-        row["feat ms"] = row["assoc ms"] = row["out ms"] = row["stitch ms"] = float("nan")
-        rows["oracle"] = row
     return rows
 
 
-def table(rows: dict, title: str) -> str:
-    cols = list(METRICS) + ["feat ms", "assoc ms", "out ms", "stitch ms"]
-    lines = [title, f"{'method':<16}" + "".join(f"{c:>10}" for c in cols)]
-    for name, r in rows.items():
-        cells = []
-        for c in cols:
-            v = r[c]
-            if c == "IDS":
-                cells.append(f"{int(v):>10d}")
-            elif c.endswith("ms"):
-                cells.append(f"{v:>10.3f}" if np.isfinite(v) else f"{'-':>10}")
-            else:
-                cells.append(f"{100 * v:>10.2f}")
-        lines.append(f"{name:<16}" + "".join(cells))
-    return "\n".join(lines)
+# ---- dense timing ----------------------------------------------------------------------------
 
 
-def decode_ms(dets: dict[str, Sequence]) -> tuple[float, float]:
-    """Mean ms/frame to decode the frames' RLEs to bitmaps and boxes."""
-    n, dt = 0, 0.0
-    for s in dets.values():
-        for t in range(s.num_frames):
-            d = s.frames.get(t)
-            n += 1
-            if d is not None and len(d):
-                t0 = time.perf_counter()
-                mk.decode(d.rles, (d.height, d.width))
-                mk.rle_boxes(d.rles)
-                dt += time.perf_counter() - t0
-    return 1e3 * dt / max(n, 1)
-
-
-def dense_timing(root: Path, names=("0011", "0012", "0014", "0015"), start=100, frames=80, repeats=5) -> dict:
-    """ms/frame of tracker.update on ~30 real car masks per frame: frames t of several car
-    sequences (same image size) overlaid and made disjoint, decoded beforehand; min over
-    repeats per frame."""
+def dense_frames(root: Path, names=("0011", "0012", "0014", "0015"), start=100, frames=60) -> list[Detections]:
+    """~30 real car masks per frame: frames of several car sequences overlaid, made disjoint."""
     seqs = [kitti_mots.read_txt(root / "car" / f"{n}.txt", validate=False) for n in names]
     h, w = seqs[0].height, seqs[0].width
-    fr = []
+    out = []
     for t in range(start, start + frames):
-        rles, n = [], 0
-        for s in seqs:
-            d = s.frames.get(t)
-            if d is not None:
-                rles += d.rles
+        rles = [r for s in seqs if s.frames.get(t) is not None for r in s.frames[t].rles]
         d = Detections(h, w, np.ones(len(rles)), np.linspace(1.0, 0.5, len(rles)), np.full(len(rles), -1),
-                       rles=rles).disjoint()  # overlaid sequences overlap; a segmenter's masks do not
-        d = Detections(h, w, d.classes, d.scores, d.ids, rles=d.get_rles())
-        d.get_bitmaps()
-        d.boxes
-        fr.append(d)
-    out = {"objects_per_frame": float(np.mean([len(d) for d in fr])), "sequences": list(names),
-           "frames": f"{start}-{start + frames - 1}", "features_ms": {}, "associate_ms": {}, "output_ms": {}}
-    for name, (cfg, _) in methods(offline=False).items():
-        best = np.full((len(fr), 3), np.inf)
-        for _ in range(repeats):
-            tr = Tracker(cfg)
-            for k, d in enumerate(fr):
-                tr.update(d, frame=k)
-                lt = tr.last_timing
-                best[k] = np.minimum(best[k], (lt["features"], lt["associate"], lt["output"]))
-        out["features_ms"][name] = 1e3 * float(best[:, 0].mean())
-        out["associate_ms"][name] = 1e3 * float(best[:, 1].mean())
-        out["output_ms"][name] = 1e3 * float(best[:, 2].mean())
+                       rles=rles).disjoint()
+        out.append(Detections(h, w, d.classes, d.scores, d.ids, rles=d.get_rles()))
     return out
+
+
+def dense_timing(root: Path, peers: bool, repeats: int = 3) -> dict:
+    """ms per frame over the dense frames, interleaved: motskit's default from RLEs (whole
+    update), from decoded bitmaps (its parts), and each peer's update on the boxes."""
+    fr = dense_frames(root)
+    dec = []
+    for d in fr:
+        b = Detections(d.height, d.width, d.classes, d.scores, d.ids, rles=d.rles, bitmaps=d.get_bitmaps())
+        dec.append(b)
+    cfg = load_tracker_config("default")
+    parts = {"features": [], "associate": [], "output": []}
+
+    def motskit_rle():
+        tr = Tracker(cfg)
+        for k, d in enumerate(fr):
+            tr.update(Detections(d.height, d.width, d.classes, d.scores, d.ids, rles=d.rles), frame=k)
+
+    def motskit_bitmaps():
+        tr = Tracker(cfg)
+        for k, d in enumerate(dec):
+            tr.update(d, frame=k)
+            for p in parts:
+                parts[p].append(tr.last_timing[p])
+
+    fns = {"default (RLE in)": motskit_rle, "default (bitmaps in)": motskit_bitmaps}
+    if peers:
+        boxes = [np.concatenate([mk.rle_boxes(d.rles), d.scores[:, None], np.zeros((len(d), 1))], 1).astype(np.float32)
+                 for d in fr]
+        img = np.zeros((fr[0].height, fr[0].width, 3), np.uint8)
+        for name in PEERS:
+            make = peer_factory(name, "kitti")
+
+            def run(make=make):
+                tr = make()
+                for b in boxes:
+                    tr.update(b, img)
+            fns[f"{name}:kitti"] = run
+    t = H.interleaved(fns, repeats=repeats, warmup=1)
+    n = len(fr)
+    out = {"objects_per_frame": float(np.mean([len(d) for d in fr])), "frames": n,
+           "ms_per_frame": {k: v["wall_ms"]["min"] / n for k, v in t.summary().items()},
+           "default_parts_ms_median": {p: 1e3 * float(np.median(v)) for p, v in parts.items()},
+           "load": t.as_dict()["load_before"]}
+    return out
+
+
+# ---- main ------------------------------------------------------------------------------------
+
+
+def aggregate(rows: list[dict]) -> list[dict]:
+    """Mean and sd over seeds per (profile, split, class, method); HOTA / AssA also as a
+    fraction of the same seed's clean oracle."""
+    keys = list(dict.fromkeys((r["profile"], r["split"], r["class"], r["method"]) for r in rows))
+    out = []
+    for k in keys:
+        rs = [r for r in rows if (r["profile"], r["split"], r["class"], r["method"]) == k]
+        agg = dict(zip(("profile", "split", "class", "method"), k), seeds=[r["seed"] for r in rs])
+        for m in METRICS + ("HOTA_frac", "AssA_frac", "ms_per_frame"):
+            v = np.array([r[m] for r in rs], dtype=np.float64)
+            agg[m] = float(v.mean())
+            agg[m + "_sd"] = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+        out.append(agg)
+    return out
+
+
+def run(a) -> tuple[list[dict], list[dict]]:
+    root = Path(a.root)
+    if not root.is_dir():
+        raise SystemExit(f"{root}: real data not found")
+    if a.peers:
+        sys.path.insert(0, a.peers)
+        logging.getLogger("boxmot").setLevel(logging.ERROR)
+    meths = methods(peers=bool(a.peers))
+    if a.methods:
+        meths = {k: v for k, v in meths.items() if k in set(a.methods) | {"clean-oracle"}}
+    rows = []
+    for cls_name in a.classes:
+        gt = load_class(root, cls_name, split_names(root, cls_name, a.split), a.max_frames)
+        for prof in a.profiles:
+            for seed in a.seeds:
+                t0 = time.perf_counter()
+                dets = make_dets(gt, cls_name, prof, seed)
+                res = evaluate_methods(gt, dets, cls_name, meths)
+                clean = res["clean-oracle"]
+                for name, r in res.items():
+                    r.update(profile=prof, split=a.split, seed=seed, method=name, **{"class": cls_name})
+                    r["HOTA_frac"] = r["HOTA"] / clean["HOTA"] if clean["HOTA"] else float("nan")
+                    r["AssA_frac"] = r["AssA"] / clean["AssA"] if clean["AssA"] else float("nan")
+                    rows.append(r)
+                print(f"{cls_name} {prof} seed {seed}: " + ", ".join(
+                    f"{n} {100 * r['HOTA']:.1f}" for n, r in res.items()) + f"  ({time.perf_counter() - t0:.0f} s)",
+                    flush=True)
+    return rows, aggregate(rows)
+
+
+def print_tables(agg: list[dict]) -> None:
+    for (prof, split, cls_name) in dict.fromkeys((r["profile"], r["split"], r["class"]) for r in agg):
+        rs = [r for r in agg if (r["profile"], r["split"], r["class"]) == (prof, split, cls_name)]
+        print(f"\n{cls_name}, profile {prof}, {split} sequences, seeds {rs[0]['seeds']} (mean ± sd)")
+        print(H.table(["method", "HOTA", "AssA", "IDS", "HOTA / clean oracle", "AssA / clean oracle", "ms/frame"],
+                      [[r["method"], f"{100 * r['HOTA']:.1f} ± {100 * r['HOTA_sd']:.1f}",
+                        f"{100 * r['AssA']:.1f} ± {100 * r['AssA_sd']:.1f}", f"{r['IDS']:.0f} ± {r['IDS_sd']:.0f}",
+                        f"{100 * r['HOTA_frac']:.1f}%", f"{100 * r['AssA_frac']:.1f}%",
+                        "-" if not np.isfinite(r["ms_per_frame"]) else f"{r['ms_per_frame']:.2f}"] for r in rs]))
 
 
 def parser():
@@ -384,87 +524,37 @@ def parser():
     p.add_argument("--root", default=str(DEFAULT_ROOT))
     p.add_argument("--quick", action="store_true", help="first 150 frames of each sequence")
     p.add_argument("--max-frames", type=int, default=None)
-    p.add_argument("--split", choices=("report", "tune", "all"), default="report")
+    p.add_argument("--split", choices=("report", "tune"), default="report")
     p.add_argument("--classes", nargs="+", default=["car", "pedestrian"])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--miss", type=float, default=0.05, help="probability a mask is missed")
-    p.add_argument("--gap-prob", type=float, default=0.3, help="probability a tracklet gets an occlusion gap")
-    p.add_argument("--gap-min", type=int, default=3)
-    p.add_argument("--gap-max", type=int, default=10)
-    p.add_argument("--jitter", type=float, default=1.0, help="sigma of the mask shift in px (clipped to 3)")
-    p.add_argument("--fp-rate", type=float, default=0.05, help="false positives per true mask per frame")
-    p.add_argument("--timing-only", action="store_true", help="only the dense timing run (writes association_timing.json)")
-    p.add_argument("--json", default=None, help="write results here (default: benchmarks/results/association.json)")
+    p.add_argument("--profiles", nargs="+", default=list(PROFILES), choices=list(PROFILES))
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    p.add_argument("--methods", nargs="+", default=None, help="subset of methods (clean-oracle always runs)")
+    p.add_argument("--peers", default=None, help="folder with BoxMOT installed apart (pip --target)")
+    p.add_argument("--timing", action="store_true", help="also the dense timing run (~30 car masks per frame)")
+    p.add_argument("--out", default="association", help="benchmarks/results/<OUT>.json")
     return p
-
-
-def prepare(a, cls_name):
-    root = Path(a.root)
-    if not root.is_dir():
-        raise SystemExit(f"{root}: real data not found")
-    names = None
-    allnames = sorted(p.stem for p in (root / cls_name).glob("*.txt"))
-    if a.split == "tune":
-        names = TUNE[cls_name]
-    elif a.split == "report":
-        names = [n for n in allnames if n not in TUNE[cls_name]]
-    max_frames = a.max_frames or (150 if a.quick else None)
-    gt = load_class(root, cls_name, names, max_frames)
-    rng = np.random.default_rng(a.seed + CLASSES[cls_name])
-    dets = {s: damage(gt[s], CLASSES[cls_name], rng, a) for s in gt}
-    return gt, dets
 
 
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
-    import torch  # noqa: F401  (keep BLAS threads low on the shared machine)
+    if a.quick and a.max_frames is None:
+        a.max_frames = 150
+    import torch
 
     torch.set_num_threads(1)
-    out = {"args": vars(a), "tune_sequences": TUNE, "classes": {}}
-    for cls_name in [] if a.timing_only else a.classes:
-        t0 = time.perf_counter()
-        gt, dets = prepare(a, cls_name)
-        nmask = sum(len(d) for s in gt.values() for d in s.frames.values())
-        ndet = sum(len(d) for s in dets.values() for d in s.frames.values())
-        nfr = sum(s.num_frames for s in gt.values())
-        rows = run_class(cls_name, gt, dets, methods())
-        dec = decode_ms(dets)
-        o = rows["oracle"]
-        dflt, base, off = rows["default"], rows["iou-baseline"], rows[OFFLINE]
-        title = (f"{cls_name}: sequences {','.join(gt)} ({nfr} frames, {nmask} GT masks, {ndet} detections); "
-                 f"RLE decode {dec:.3f} ms/frame (excluded)")
-        print(table(rows, title))
-        hr = dflt["HOTA"] / o["HOTA"] if o["HOTA"] else float("nan")
-        ir = dflt["IDS"] / base["IDS"] if base["IDS"] else float("nan")
-        hro = off["HOTA"] / o["HOTA"] if o["HOTA"] else float("nan")
-        iro = off["IDS"] / base["IDS"] if base["IDS"] else float("nan")
-        print(f"default (online)/oracle HOTA {100 * hr:.1f}%, IDS/baseline {ir:.3f};   "
-              f"{OFFLINE}/oracle HOTA {100 * hro:.1f}%, IDS/baseline {iro:.3f}   "
-              f"({time.perf_counter() - t0:.0f} s)\n")
-        out["classes"][cls_name] = {"sequences": list(gt), "frames": nfr, "gt_masks": nmask, "detections": ndet,
-                                    "decode_ms_per_frame": dec, "rows": rows,
-                                    "default_over_oracle_hota": hr, "default_over_baseline_ids": ir,
-                                    "offline_over_oracle_hota": hro, "offline_over_baseline_ids": iro}
-        sys.stdout.flush()
-    if "car" in a.classes or a.timing_only:
-        dt = dense_timing(Path(a.root))
-        out["dense_timing"] = dt
-        print(f"dense timing: {dt['objects_per_frame']:.1f} real car masks/frame (car {'+'.join(dt['sequences'])} "
-              f"overlaid, frames {dt['frames']}, decoded beforehand, min of 5 runs per frame), ms/frame:")
-        print(f"{'method':<14}{'features':>10}{'associate':>10}{'output':>10}{'assoc+out':>10}")
-        for k in dt["associate_ms"]:
-            print(f"{k:<14}{dt['features_ms'][k]:>10.3f}{dt['associate_ms'][k]:>10.3f}{dt['output_ms'][k]:>10.3f}"
-                  f"{dt['associate_ms'][k] + dt['output_ms'][k]:>10.3f}")
-    default_json = "association_timing.json" if a.timing_only else "association.json"
-    path = Path(a.json) if a.json else REPO / "benchmarks" / "results" / default_json
-    out["load_average"] = os.getloadavg()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2, default=float))
-    from motskit import config as cfgmod
-    from motskit.runinfo import write_run_record
-
-    write_run_record(path.parent, config={k: cfgmod.to_dict(v) for k, (v, _) in methods().items()}, seed=a.seed,
-                     extra={"args": vars(a)}, name=path.stem + ".run.json")
+    record = H.record(a, seed=a.seeds[0])
+    rows, agg = run(a)
+    print_tables(agg)
+    extra = {"aggregate": agg, "profiles": {k: dataclasses.asdict(v) for k, v in PROFILES.items()},
+             "tune_sequences": TUNE, "tune_profiles": TUNE_PROFILES,
+             "configs": {n: cfgmod.to_dict(load_tracker_config(n)) for n in ("pointtrack", "paper", "default")}}
+    if a.timing:
+        extra["dense_timing"] = dt = dense_timing(Path(a.root), bool(a.peers))
+        print(f"\ndense timing ({dt['objects_per_frame']:.1f} car masks/frame, {dt['frames']} frames, min of "
+              f"interleaved runs): " + ", ".join(f"{k} {v:.2f} ms" for k, v in dt["ms_per_frame"].items()))
+        print("default from bitmaps, median ms per part: " +
+              ", ".join(f"{k} {v:.3f}" for k, v in dt["default_parts_ms_median"].items()))
+    path = H.write_result(a.out, rows, record, extra=extra)
     print(f"wrote {path}")
     return 0
 

@@ -4,75 +4,40 @@ car:
   emb_scale: 1.0
   emb_offset: 0.0
   iou_weight: 0.7333267267862451
-  centre_weight: 0.0
   threshold: -8.000964047170747
-  cost_limit: 0.05
-  min_iou: 0.05
-  min_iou_max_gap: 0
-  gate: true
-  gate_base: 1.0
-  gate_growth: 0.0
-  gate_new: 2.0
-  gate_max_area_ratio: 0.0
-  motion: true
-  iou_motion: true
-  velocity_momentum: 0.5
-  max_predict_gap: 30
-  birth_flow: 3
-  coast_flow: 3
-  coast_flow_velocity: 0.0
-  flow_fallback: true
-  keep_alive: 10
-  birth_score: 0.5
-  match_score: 0.0
-  min_hits: 1
-  emb_momentum: 0.8
-  emb_max_dist: 2.0
-  emb_close: 1.0
-  emb_close_gate: 0.0
-  emb_cost_limit: 2.5
-  reid_keep_alive: 60
-  stitch_max_gap: 3
-  stitch_gate: 1.0
-  stitch_gate_growth: 0.25
-  stitch_fit: 5
-  stitch_area_ratio: 2.0
-  stitch_flow: 3
 pedestrian:
   emb_scale: 1.0
   emb_offset: 0.0
   iou_weight: 0.4018455127251079
-  centre_weight: 0.1
   threshold: -9.089978404524484
-  cost_limit: 0.0
-  min_iou: 0.0
-  min_iou_max_gap: 0
-  gate: true
-  gate_base: 1.0
-  gate_growth: 0.1
-  gate_new: 2.0
-  gate_max_area_ratio: 3.0
-  motion: true
-  iou_motion: true
-  velocity_momentum: 0.5
-  max_predict_gap: 30
-  birth_flow: 0
-  coast_flow: 0
-  coast_flow_velocity: 0.0
-  flow_fallback: false
-  keep_alive: 8
-  birth_score: 0.5
-  match_score: 0.0
-  min_hits: 1
-  emb_momentum: 0.8
-  emb_max_dist: 2.0
-  emb_close: 1.0
-  emb_close_gate: 0.0
-  emb_cost_limit: 2.5
+similarity:
+  centre_weight: 0.0
+  cost_limit: 0.05
+gate:
+  centre: 1.0
+  growth: 0.0
+  new: 2.0
+  min_iou: 0.05
+  area_ratio: 0.0
+  recovery: 0.0
+motion:
+  predict: true
+  momentum: 0.5
+  cmc_min_tracks: 3
+appearance:
+  momentum: 0.8
+  max_dist: 2.0
+  close: 1.0
+  cost_limit: 2.5
   reid_keep_alive: 60
-  stitch_max_gap: 3
-  stitch_gate: 1.0
-  stitch_gate_growth: 0.25
-  stitch_fit: 5
-  stitch_area_ratio: 2.0
-  stitch_flow: 3
+lifecycle:
+  keep_alive: 10
+  birth_score: 0.5
+  min_hits: 1
+stitch:
+  max_gap: 3
+  gate: 1.0
+  growth: 0.25
+  fit: 5
+  area_ratio: 2.0
+  min_flow: 3

@@ -4,75 +4,40 @@ car:
   emb_scale: 1.0091
   emb_offset: 8.8102
   iou_weight: 0.74
-  centre_weight: 0.0
   threshold: 0.8166
-  cost_limit: 0.0
-  min_iou: 0.0
-  min_iou_max_gap: 0
-  gate: false
-  gate_base: 1.0
-  gate_growth: 0.5
-  gate_new: 0.0
-  gate_max_area_ratio: 0.0
-  motion: false
-  iou_motion: false
-  velocity_momentum: 0.5
-  max_predict_gap: 30
-  birth_flow: 0
-  coast_flow: 0
-  coast_flow_velocity: 0.0
-  flow_fallback: false
-  keep_alive: 30
-  birth_score: 0.0
-  match_score: 0.0
-  min_hits: 1
-  emb_momentum: 0.0
-  emb_max_dist: 0.0
-  emb_close: 0.0
-  emb_close_gate: 0.0
-  emb_cost_limit: 0.0
-  reid_keep_alive: 0
-  stitch_max_gap: 0
-  stitch_gate: 1.0
-  stitch_gate_growth: 0.25
-  stitch_fit: 5
-  stitch_area_ratio: 2.0
-  stitch_flow: 3
 pedestrian:
   emb_scale: 1.3438
   emb_offset: 9.4471
   iou_weight: 0.54
-  centre_weight: 0.0
   threshold: 0.4799
+similarity:
+  centre_weight: 0.0
   cost_limit: 0.0
+gate:
+  centre: 0.0
+  growth: 0.0
+  new: 0.0
   min_iou: 0.0
-  min_iou_max_gap: 0
-  gate: false
-  gate_base: 1.0
-  gate_growth: 0.5
-  gate_new: 0.0
-  gate_max_area_ratio: 0.0
-  motion: false
-  iou_motion: false
-  velocity_momentum: 0.5
-  max_predict_gap: 30
-  birth_flow: 0
-  coast_flow: 0
-  coast_flow_velocity: 0.0
-  flow_fallback: false
+  area_ratio: 0.0
+  recovery: 0.0
+motion:
+  predict: false
+  momentum: 0.5
+  cmc_min_tracks: 0
+appearance:
+  momentum: 0.0
+  max_dist: 0.0
+  close: 0.0
+  cost_limit: 0.0
+  reid_keep_alive: 0
+lifecycle:
   keep_alive: 30
   birth_score: 0.0
-  match_score: 0.0
   min_hits: 1
-  emb_momentum: 0.0
-  emb_max_dist: 0.0
-  emb_close: 0.0
-  emb_close_gate: 0.0
-  emb_cost_limit: 0.0
-  reid_keep_alive: 0
-  stitch_max_gap: 0
-  stitch_gate: 1.0
-  stitch_gate_growth: 0.25
-  stitch_fit: 5
-  stitch_area_ratio: 2.0
-  stitch_flow: 3
+stitch:
+  max_gap: 0
+  gate: 1.0
+  growth: 0.25
+  fit: 5
+  area_ratio: 2.0
+  min_flow: 3

@@ -1,9 +1,12 @@
-"""The association benchmark's pseudo-ground truth: how PointTrack's reused ids are split."""
+"""The association benchmark's pseudo-ground truth (a linking rule that is not a tracker's
+gate), its damage profiles and its oracles."""
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from motskit.data import masks as mk
 from motskit.data.containers import Detections, Sequence
@@ -14,37 +17,49 @@ BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "association.py"
 def _bench():
     spec = importlib.util.spec_from_file_location("association_bench", BENCH)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up there
     spec.loader.exec_module(mod)
     return mod
 
 
-def _seq(xs):
-    """One id (7) per frame, a 20x20 square whose left edge is at xs[t] (None: absent)."""
-    h, w = 60, 400
+def _seq(xs, w=20, h=20):
+    """One id (7) per frame, a w x h box whose left edge is at xs[t] (None: absent)."""
+    H, W = 60, 400
     frames = {}
     for t, x in enumerate(xs):
         if x is None:
             continue
-        bm = np.zeros((1, h, w), bool)
-        bm[0, 20:40, x:x + 20] = True
-        frames[t] = Detections(h, w, np.array([1]), np.array([1.0]), np.array([7]), rles=mk.encode(bm))
-    return Sequence("s", h, w, frames, len(xs))
+        bm = np.zeros((1, H, W), bool)
+        bm[0, 20:20 + h, x:x + w] = True
+        frames[t] = Detections(H, W, np.array([1]), np.array([1.0]), np.array([7]), rles=mk.encode(bm))
+    return Sequence("s", H, W, frames, len(xs))
 
 
 def _ids(seq):
     return [int(seq.frames[t].ids[0]) if t in seq.frames else None for t in range(seq.num_frames)]
 
 
-def test_noisy_velocity_does_not_cut_a_still_object():
-    # size 20: 100 -> 130 links (second mask: within 2 x 20 of the last centre); the velocity
-    # is then 30, predicting 160; 132 is 28 px off (> 1 x 20) but 2 px from the last centre
-    # (<= 0.5 x 20), so it links; 300 is far from both: a new tracklet.
+def test_consecutive_masks_link_by_distance_within_one_size():
     b = _bench()
-    out = _ids(b.pseudo_gt(_seq([100, 130, 132, 300]), cls=1))
-    assert out == [1001, 1001, 1001, 1002]
-    # without the last-centre rule the noisy velocity cuts at frame 2
-    out = _ids(b.pseudo_gt(_seq([100, 130, 132, 300]), cls=1, still_jump=0.0))
-    assert out == [1001, 1001, 1002, 1003]
+    # 20x20: size 20; 100 -> 120 is 20 px (links), 120 -> 141 is 21 px with no overlap (splits)
+    assert _ids(b.pseudo_gt(_seq([100, 120, 141]), cls=1)) == [1001, 1001, 1002]
+
+
+def test_overlap_links_where_the_distance_does_not():
+    b = _bench()
+    # a 60x10 box (size 24.5) moving 30 px: too far for the distance rule, IoU 300/900 = 0.33
+    assert _ids(b.pseudo_gt(_seq([100, 130], w=60, h=10), cls=1)) == [1001, 1001]
+    assert _ids(b.pseudo_gt(_seq([100, 130], w=60, h=10), cls=1, link_iou=0.5)) == [1001, 1002]
+
+
+@pytest.mark.parametrize("dx,same", [(40, True), (41, False)])
+def test_distance_allowance_grows_with_the_gap_and_ignores_velocity(dx, same):
+    b = _bench()
+    # gap 3: (1 + 0.5 * 2) * 20 = 40 px from the last centre, whatever the object's velocity
+    xs = [40, 60, 100, None, None, 100 + dx]
+    out = _ids(b.pseudo_gt(_seq(xs), cls=1))
+    assert out[0] == out[1] != out[2]  # 40 px in one frame: a jump
+    assert (out[5] == out[2]) == same
 
 
 def test_gap_longer_than_link_gap_splits():
@@ -52,3 +67,36 @@ def test_gap_longer_than_link_gap_splits():
     xs = [100] + [None] * 11 + [100]  # gap of 12 frames > link_gap 10, same place
     assert _ids(b.pseudo_gt(_seq(xs), cls=1))[::12] == [1001, 1002]
     assert _ids(b.pseudo_gt(_seq(xs), cls=1, link_gap=12))[::12] == [1001, 1001]
+
+
+def test_damage_profiles_and_oracles():
+    b = _bench()
+    H, W = 120, 400
+    frames = {}
+    for t in range(40):  # three 20x20 objects moving 3 px / frame
+        bm = np.zeros((3, H, W), bool)
+        for k in range(3):
+            bm[k, 10 + 35 * k:30 + 35 * k, 20 + 3 * t + 100 * k:40 + 3 * t + 100 * k] = True
+        frames[t] = Detections(H, W, np.ones(3), np.ones(3), np.array([1001, 1002, 1003]), rles=mk.encode(bm))
+    gt = Sequence("s", H, W, frames, 40)
+    p = b.PROFILES["noisy"]
+    dets = b.damage(gt, 1, np.random.default_rng(0), p)
+    true_c = {(t, int(i)): c for t, d in gt.frames.items() for i, c in zip(d.ids, d.centres)}
+    n_true = n_fp = 0
+    for t, d in dets.frames.items():
+        for i, s, c in zip(d.ids, d.scores, d.centres):
+            if i > 0:
+                n_true += 1
+                assert np.abs(c - true_c[(t, int(i))]).max() <= 4 + 2  # jitter <= 4 px, morph <= 2 px
+                assert p.tp_score[0] <= s <= p.tp_score[1]
+            else:
+                n_fp += 1
+                assert p.fp_score[0] <= s <= p.fp_score[1]
+    assert 0 < n_true < 3 * 40 and n_fp > 0  # misses and bursts drop some, false positives added
+    assert p.fp_score[1] > p.tp_score[0]  # score ranges overlap
+    clean, _ = b.oracle(dets, clean=True)
+    kept, _ = b.oracle(dets, clean=False)
+    assert all((d.ids > 0).all() for d in clean.values())
+    assert sum(len(d) for d in kept.values()) > sum(len(d) for d in clean.values())
+    same = b.damage(gt, 1, np.random.default_rng(0), p)
+    assert all(np.array_equal(same.frames[t].ids, d.ids) for t, d in dets.frames.items())

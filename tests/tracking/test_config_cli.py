@@ -24,26 +24,18 @@ def test_preset_yaml_files_mirror_code(name):
     assert load_tracker_config(path) == load_tracker_config(name)
 
 
-def test_pointtrack_preset_values():
-    c = load_tracker_config("pointtrack")
-    assert (c.car.emb_scale, c.car.emb_offset, c.car.iou_weight, c.car.threshold) == (1.0091, 8.8102, 0.74, 0.8166)
-    p = c.pedestrian
-    assert (p.emb_scale, p.emb_offset, p.iou_weight, p.threshold) == (1.3438, 9.4471, 0.54, 0.4799)
-    for q in (c.car, p):
-        assert q.keep_alive == 30 and not q.gate and not q.motion and q.birth_score == 0 and q.emb_momentum == 0
-
-
 def test_yaml_with_preset_base_and_errors(tmp_path):
     y = tmp_path / "t.yaml"
-    y.write_text("preset: paper\ncar:\n  keep_alive: 7\n")
+    y.write_text("preset: paper\nlifecycle:\n  keep_alive: 7\n")
     c = load_tracker_config(y)
-    assert c.car.keep_alive == 7 and c.car.gate and c.pedestrian == load_tracker_config("paper").pedestrian
-    y.write_text("car:\n  no_such_key: 1\n")
+    paper = load_tracker_config("paper")
+    assert c.lifecycle.keep_alive == 7 and c.gate == paper.gate and c.pedestrian == paper.pedestrian
+    y.write_text("gate:\n  no_such_key: 1\n")
     with pytest.raises(ValueError, match="no_such_key"):
         load_tracker_config(y)
     with pytest.raises(ValueError, match="neither a tracker preset"):
         load_tracker_config("nonexistent_preset")
-    y.write_text("car:\n  min_hits: 0\n")
+    y.write_text("lifecycle:\n  min_hits: 0\n")
     with pytest.raises(ValueError, match="min_hits"):
         load_tracker_config(y)
 

@@ -1,5 +1,6 @@
 """Vectorised pieces of one association step: box-cropped masks, pairwise mask IoU with a
-per-track shift, the centre-of-mass gate, the similarity matrix and the Hungarian solve.
+per-track shift, embedding distances and the Hungarian solve (the stages that use them are
+in motskit.tracking.stages).
 
 Masks are held as tight box crops (bool arrays) plus their integer box, so the IoU of a
 detection and a (motion-shifted) track mask only touches the pixels of the boxes' overlap,
@@ -146,16 +147,6 @@ def embedding_distance(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray
     b = np.asarray(b, dtype=np.float64)
     d2 = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * a @ b.T
     return np.sqrt(np.maximum(d2, 0.0))
-
-
-def similarity(p, iou: np.ndarray, emb_dist: np.ndarray | None, centre_dist_norm: np.ndarray | None):
-    """sim = s * (o - D) + w * IoU - centre_weight * centre distance / size (D = 0 without
-    embeddings), with p a ClassParams."""
-    d = 0.0 if emb_dist is None else emb_dist
-    sim = p.emb_scale * (p.emb_offset - d) + p.iou_weight * iou
-    if p.centre_weight and centre_dist_norm is not None:
-        sim = sim - p.centre_weight * centre_dist_norm
-    return sim
 
 
 def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[tuple[int, int]]:

@@ -1,76 +1,96 @@
-"""State of one track: last mask (box crop), centre/scale with a constant-velocity model,
-embedding memory (EMA) and lifecycle counters."""
+"""Track states and the table of all tracks (one row per track, columns as arrays).
+
+States: TENTATIVE (fewer than min_hits hits: no id, not reported), ACTIVE (matched in the
+latest frame), LOST (unmatched, still matchable), REMOVED. `transition` is the only place
+that moves a track between them.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-import math
+from enum import IntEnum
 
 import numpy as np
 
-from motskit.tracking.config import ClassParams
+
+class State(IntEnum):
+    TENTATIVE = 0
+    ACTIVE = 1
+    LOST = 2
+    REMOVED = 3
 
 
-@dataclass
-class Track:
-    cls: int
-    crop: np.ndarray  # bool mask inside `box`
-    box: np.ndarray  # int (x0, y0, x1, y1), exclusive
-    area: int
-    centre: tuple  # (x, y) centre of mass R(C)
-    last_frame: int
-    embedding: np.ndarray | None = None
-    track_id: int = -1  # -1 while tentative (fewer than min_hits hits)
-    hits: int = 1
-    velocity: tuple | None = None  # (vx, vy) px / frame of the centre; None until 2 observations
-    scale_rate: float = 1.0  # per-frame ratio of sqrt(area)
-    offset: tuple = (0.0, 0.0)  # correction of the prediction while unmatched (camera motion; coast_flow)
+def transition(state: np.ndarray, matched: np.ndarray, hits: np.ndarray, unseen: np.ndarray,
+               horizon: np.ndarray, min_hits: int) -> np.ndarray:
+    """Next states after a frame. matched: the track took a detection (births count as
+    matched); hits: after this frame; unseen: frames since its last detection (0 if matched);
+    horizon: frames a lost track is kept.
+
+    matched      -> ACTIVE once hits >= min_hits, else TENTATIVE
+    unmatched    -> TENTATIVE: REMOVED; else LOST while unseen < horizon, then REMOVED
+    """
+    confirmed = hits >= min_hits
+    return np.where(matched, np.where(confirmed, State.ACTIVE, State.TENTATIVE),
+                    np.where((state == State.TENTATIVE) | (unseen >= horizon), State.REMOVED, State.LOST)
+                    ).astype(np.int8)
+
+
+class Tracks:
+    """All tracks as columns. Positions are centres of mass (x, y) in pixels.
+
+    obs: centre of the last observed mask (the mask is crops[k] inside boxes[k]);
+    pos: obs plus the camera motion compensated since (the position state);
+    log_size: log sqrt(area) of the last mask; vel, vlog: per-frame rates of pos and
+    log_size (valid where has_vel).
+    """
+
+    def __init__(self):
+        self.cls = np.zeros(0, np.int64)
+        self.state = np.zeros(0, np.int8)
+        self.track_id = np.zeros(0, np.int64)  # -1 until confirmed
+        self.hits = np.zeros(0, np.int64)
+        self.last_frame = np.zeros(0, np.int64)
+        self.obs = np.zeros((0, 2))
+        self.pos = np.zeros((0, 2))
+        self.log_size = np.zeros(0)
+        self.vel = np.zeros((0, 2))
+        self.vlog = np.zeros(0)
+        self.has_vel = np.zeros(0, bool)
+        self.boxes = np.zeros((0, 4), np.int64)
+        self.areas = np.zeros(0, np.int64)
+        self.crops: list[np.ndarray] = []
+        self.emb: list[np.ndarray | None] = []
+
+    _COLS = ("cls", "state", "track_id", "hits", "last_frame", "obs", "pos", "log_size", "vel", "vlog",
+             "has_vel", "boxes", "areas")
+
+    def __len__(self) -> int:
+        return len(self.cls)
+
+    def add(self, cls, t, crops, boxes, areas, centres, emb, vel=None) -> np.ndarray:
+        """Append len(crops) tracks seen once at frame t (state TENTATIVE until `transition`);
+        vel: (2,) initial velocity (the camera's flow) or None. Returns their rows."""
+        n = len(crops)
+        first = len(self)
+        cen = np.asarray(centres, np.float64).reshape(n, 2)
+        new = dict(cls=np.full(n, cls), state=np.full(n, State.TENTATIVE, np.int8), track_id=np.full(n, -1),
+                   hits=np.ones(n, np.int64), last_frame=np.full(n, t), obs=cen, pos=cen.copy(),
+                   log_size=0.5 * np.log(np.maximum(np.asarray(areas, np.float64), 1.0)),
+                   vel=np.tile(np.zeros(2) if vel is None else np.asarray(vel, np.float64), (n, 1)),
+                   vlog=np.zeros(n), has_vel=np.full(n, vel is not None),
+                   boxes=np.asarray(boxes, np.int64).reshape(n, 4), areas=np.asarray(areas, np.int64))
+        for k in self._COLS:
+            setattr(self, k, np.concatenate([getattr(self, k), new[k].astype(getattr(self, k).dtype)]))
+        self.crops += list(crops)
+        self.emb += list(emb) if emb is not None else [None] * n
+        return np.arange(first, first + n)
+
+    def keep(self, rows: np.ndarray) -> None:
+        for k in self._COLS:
+            setattr(self, k, getattr(self, k)[rows])
+        idx = np.flatnonzero(rows) if rows.dtype == bool else rows
+        self.crops = [self.crops[i] for i in idx]
+        self.emb = [self.emb[i] for i in idx]
 
     @property
-    def size(self) -> float:
-        return math.sqrt(max(self.area, 1))
-
-    def predict(self, t: int, p: ClassParams) -> tuple[np.ndarray, float, np.ndarray]:
-        """Predicted (centre, size, integer mask shift) at frame t (the single-track form of
-        what Tracker._associate computes vectorised over a frame's tracks)."""
-        g = min(t - self.last_frame, p.max_predict_gap)
-        if not p.motion or self.velocity is None:
-            return np.asarray(self.centre), self.size, np.zeros(2, dtype=np.int64)
-        d = np.asarray(self.velocity) * g + np.asarray(self.offset)
-        size = self.size * float(np.clip(self.scale_rate ** g, 0.5, 2.0))
-        shift = np.round(d).astype(np.int64) if p.iou_motion else np.zeros(2, dtype=np.int64)
-        return np.asarray(self.centre) + d, size, shift
-
-    def coast(self, t: int, residual, gain: float) -> None:
-        """Unmatched at frame t while the camera moved the others by `residual` beyond their
-        prediction: move this track's prediction from frame t on by it, and add gain * residual
-        to its velocity (the offset keeps the predictions of frames before t unchanged)."""
-        k = t - self.last_frame
-        rx, ry = float(residual[0]), float(residual[1])
-        self.offset = (self.offset[0] + rx * (1.0 - gain * k), self.offset[1] + ry * (1.0 - gain * k))
-        self.velocity = (self.velocity[0] + gain * rx, self.velocity[1] + gain * ry)
-
-    def update(self, t: int, crop, box, area: int, centre, embedding, p: ClassParams) -> None:
-        """Take a matched detection: mask, centre, velocity/scale EMAs, embedding EMA."""
-        g = max(t - self.last_frame, 1)
-        cx, cy = float(centre[0]), float(centre[1])
-        vx, vy = (cx - float(self.centre[0])) / g, (cy - float(self.centre[1])) / g
-        r_new = (math.sqrt(max(area, 1)) / self.size) ** (1.0 / g)
-        if self.velocity is None:
-            self.velocity = (vx, vy)
-            self.scale_rate = r_new
-        else:
-            m = p.velocity_momentum
-            self.velocity = (m * self.velocity[0] + (1 - m) * vx, m * self.velocity[1] + (1 - m) * vy)
-            self.scale_rate = m * self.scale_rate + (1 - m) * r_new
-        self.crop, self.box, self.area = crop, box, int(area)
-        self.offset = (0.0, 0.0)
-        self.centre = (cx, cy)
-        self.last_frame = t
-        self.hits += 1
-        if embedding is not None:
-            if self.embedding is None or p.emb_momentum == 0.0:
-                self.embedding = np.asarray(embedding, dtype=np.float64)
-            else:
-                self.embedding = p.emb_momentum * self.embedding + (1 - p.emb_momentum) * embedding
+    def size(self) -> np.ndarray:
+        return np.exp(self.log_size)

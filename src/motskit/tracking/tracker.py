@@ -1,18 +1,19 @@
 """Streaming multi-object tracker: one `update(detections)` call per frame.
 
-Per class (a car never takes a pedestrian's track), detections are matched to the class's
-active tracks with the Hungarian method on the similarity described in
-`motskit.tracking.config`, restricted to candidate pairs (threshold, minimum IoU and the
-centre-of-mass gate around a constant-velocity prediction), optionally with a cost limit
-so that no poor pair is forced (`cost_limit`). Matched tracks take the detection's mask,
-centre and (EMA of) embedding; unmatched detections with enough score start tracks (with
-`birth_flow`, moving at the median displacement of the class's tracks just matched: the
-image flow under camera motion); unmatched tracks stay matchable for `keep_alive` frames
-(with `coast_flow`, moved by the median prediction error of the tracks just matched).
-With embeddings on both sides, the embedding-aware rules of `motskit.tracking.config` apply
-(distance veto, close pairs free of the geometric gates, re-identification up to
-`reid_keep_alive`, a cost limit on the assignment); without them nothing changes. Class 10
-is never tracked. Everything is deterministic: no randomness, stable orders.
+Per class (a car never takes a pedestrian's track) and per frame:
+
+    predict     every track's centre, size and mask shift (motskit.tracking.motion)
+    stages      confident detections vs all tracks; camera motion from those matches moves
+                the tracks left over, and the confident detections left over try them again;
+                low-score detections vs the rest (ByteTrack); what is left vs tracks at their
+                last observation (OC-SORT's recovery)
+                (motskit.tracking.stages)
+    update      matched tracks take the detection's mask, centre and embedding; motion by
+                the observation-centric re-update
+    births      confident detections left over start tracks (moving with the camera's flow)
+    transition  every track's state (motskit.tracking.track.transition)
+
+Class 10 is never tracked. Deterministic: no randomness, stable orders.
 """
 
 from __future__ import annotations
@@ -25,8 +26,10 @@ from pycocotools import mask as mask_utils
 from motskit.data.classes import CAR, PEDESTRIAN
 from motskit.data.containers import Detections
 from motskit.tracking import association as A
+from motskit.tracking import motion, rle
+from motskit.tracking import stages as S
 from motskit.tracking.config import TrackerConfig
-from motskit.tracking.track import Track
+from motskit.tracking.track import State, Tracks, transition
 
 TRACKED = (CAR, PEDESTRIAN)
 
@@ -41,8 +44,9 @@ class Tracker:
     """Online tracker. `update()` returns the tracks reported this frame as Detections with
     ids set and disjoint masks; `reset()` starts a new sequence. After each update,
     `last_timing` holds its seconds split into `features` (mask crops, areas, centres of
-    mass: touches every mask pixel), `associate` (prediction, gate, IoU, Hungarian,
-    lifecycle) and `output` (the reported masks made disjoint, higher score wins)."""
+    mass), `associate` (prediction, stages, updates, births, transitions) and `output` (the
+    reported masks made disjoint, higher score wins); `last_stages` the pairs (detection
+    index, track id or -1 while tentative) each stage matched."""
 
     def __init__(self, config: TrackerConfig | None = None):
         self.config = config or TrackerConfig()
@@ -50,8 +54,9 @@ class Tracker:
 
     def reset(self) -> None:
         self.frame = -1
-        self.tracks: list[Track] = []
+        self.tracks = Tracks()
         self.last_timing: dict = {}
+        self.last_stages: dict = {}
         self._next = {c: 1 for c in TRACKED}
 
     def _new_id(self, cls: int) -> int:
@@ -68,76 +73,167 @@ class Tracker:
             raise ValueError(f"frame {t}: frames must increase (last was {self.frame})")
         self.frame = t
         n = len(dets)
-        cfg = self.config
-        ids = np.full(n, -1, dtype=np.int64)
-        keep = np.zeros(n, dtype=bool)
-        if n:
-            for c in TRACKED:
-                keep |= (dets.classes == c) & (dets.scores >= cfg.params(c).match_score)
-        sel = np.flatnonzero(keep)
-        crops, boxes, areas = [], np.zeros((0, 4), np.int64), np.zeros(0, np.int64)
+        sel = np.flatnonzero(np.isin(dets.classes, TRACKED)) if n else np.zeros(0, np.int64)
+        crops, boxes, areas, centres = [], np.zeros((0, 4), np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
         if len(sel):
-            bm = dets.get_bitmaps()
-            fboxes = A.boxes_of(dets)
-            crops, boxes, areas, centres = A.frame_crops(bm, fboxes, sel)
+            if dets.bitmaps is None:  # from the RLEs: box crops only, no full-frame decode
+                crops, boxes, areas, centres = rle.crops([dets.rles[i] for i in sel])
+            else:
+                crops, boxes, areas, centres = A.frame_crops(dets.bitmaps, A.boxes_of(dets), sel)
             ok = areas > 0
             sel, crops = sel[ok], [c for c, o in zip(crops, ok) if o]
             boxes, areas, centres = boxes[ok], areas[ok], centres[ok]
-        emb = dets.embeddings
         t_feat = time.perf_counter()
+        emb = None if dets.embeddings is None else np.asarray(dets.embeddings, np.float64)[sel]
+        scores = dets.scores[sel].astype(np.float64)
+        det_track = np.full(len(sel), -1)  # row of the track each detection went to
+        self.last_stages = {}
+        n_old = len(self.tracks)
         for c in TRACKED:
-            p = cfg.params(c)
-            di = np.flatnonzero(dets.classes[sel] == c)  # positions within sel
-            horizon = max(p.keep_alive, p.reid_keep_alive) if emb is not None else p.keep_alive
-            tracks = [tr for tr in self.tracks if tr.cls == c and t - tr.last_frame <= horizon]
-            matched_d = set()
-            born_v = None
-            if len(di) and tracks:
-                pairs, pred = self._associate(t, p, tracks, di, sel, crops, boxes, areas, centres, emb)
-                if p.birth_flow > 0:
-                    born_v = self._flow(t, pairs, tracks, centres[di], p.birth_flow)
-                if p.coast_flow > 0:
-                    self._coast(t, p, pairs, tracks, centres[di], pred)
-                for a, b in pairs:
-                    k = int(di[a])
-                    tr = tracks[b]
-                    tr.update(t, np.ascontiguousarray(crops[k]), boxes[k].copy(), int(areas[k]), centres[k],
-                              None if emb is None else emb[sel[k]], p)
-                    if tr.track_id < 0 and tr.hits >= p.min_hits:
-                        tr.track_id = self._new_id(c)
-                    if tr.track_id >= 0:
-                        ids[sel[k]] = tr.track_id
-                    matched_d.add(k)
-            for k in di:
-                k = int(k)
-                if k in matched_d or dets.scores[sel[k]] < p.birth_score:
-                    continue
-                tr = Track(c, np.ascontiguousarray(crops[k]), boxes[k].copy(), int(areas[k]),
-                           (float(centres[k, 0]), float(centres[k, 1])), t,
-                           None if emb is None else np.asarray(emb[sel[k]], dtype=np.float64), velocity=born_v)
-                if p.min_hits <= 1:
-                    tr.track_id = self._new_id(c)
-                    ids[sel[k]] = tr.track_id
-                self.tracks.append(tr)
-        # drop expired tracks, and tentative ones that missed a frame
-        alive = []
-        for tr in self.tracks:
-            p = cfg.params(tr.cls)
-            if tr.track_id < 0 and tr.last_frame < t:
-                continue
-            life = max(p.keep_alive, p.reid_keep_alive) if tr.embedding is not None else p.keep_alive
-            if t - tr.last_frame < life:
-                alive.append(tr)
-        self.tracks = alive
+            di = np.flatnonzero(dets.classes[sel] == c)
+            d = S.Dets([crops[k] for k in di], boxes[di], areas[di], centres[di], scores[di],
+                       None if emb is None else emb[di])
+            rows, pos = self._associate(t, c, d)
+            det_track[di[pos]] = rows
+        ids = self._finish(t, det_track, n_old)
+        out_ids = np.full(n, -1, np.int64)
+        out_ids[sel] = ids
         t_assoc = time.perf_counter()
-        out_idx = np.flatnonzero(ids >= 0)
+        out_idx = np.flatnonzero(out_ids >= 0)
         out = self._subset(dets, out_idx)
-        out.ids = ids[out_idx]
+        out.ids = out_ids[out_idx]
         if len(out) > 1:
             out = self._disjoint(out, out_idx, sel, crops, boxes)
         t_end = time.perf_counter()
         self.last_timing = {"features": t_feat - t_start, "associate": t_assoc - t_feat, "output": t_end - t_assoc}
         return out
+
+    def live_ids(self) -> set[int]:
+        """Ids of the confirmed tracks still matchable (active or lost)."""
+        T = self.tracks
+        return {int(i) for i in T.track_id[(T.track_id >= 0) & (T.state != State.REMOVED)]}
+
+    def predict_centres(self, track_ids, steps: int) -> dict[int, np.ndarray]:
+        """{id: (steps, 2)} centres the motion model predicts for the next `steps` frames
+        (camera motion compensated so far included; constant without motion.predict)."""
+        T, out = self.tracks, {}
+        for tid in track_ids:
+            k = np.flatnonzero(T.track_id == int(tid))
+            if not len(k):
+                continue
+            k = np.repeat(k[:1], steps)
+            gap = self.frame - T.last_frame[k] + np.arange(1, steps + 1)
+            if self.config.motion.predict:
+                out[int(tid)] = motion.predict(T.pos[k], T.log_size[k], T.vel[k], T.vlog[k], T.has_vel[k], gap)[0]
+            else:
+                out[int(tid)] = T.pos[k].copy()
+        return out
+
+    def _refs(self, rows, centre, size) -> S.Refs:
+        T = self.tracks
+        return S.Refs(centre, size, np.round(centre - T.obs[rows]).astype(np.int64), self.frame - T.last_frame[rows],
+                      T.has_vel[rows], [T.crops[i] for i in rows], T.boxes[rows], T.areas[rows],
+                      [T.emb[i] for i in rows])
+
+    def _associate(self, t: int, c: int, d: S.Dets):
+        """Run the stages for class c, update the matched tracks, start the new ones.
+        Returns (track rows, positions in d) of every detection that has a track now."""
+        cfg, T = self.config, self.tracks
+        rows = np.flatnonzero(T.cls == c)
+        gap = t - T.last_frame[rows]
+
+        def predicted(r):
+            if cfg.motion.predict:
+                return motion.predict(T.pos[r], T.log_size[r], T.vel[r], T.vlog[r], T.has_vel[r], t - T.last_frame[r])
+            return T.pos[r], T.size[r]
+
+        pc, psize = predicted(rows)
+        free_d = np.ones(len(d.areas), bool)
+        free_t = np.ones(len(rows), bool)
+        confident = d.scores >= cfg.lifecycle.birth_score
+        took_d, took_t, flow = [], [], None
+        for stage in S.enabled(cfg):
+            if stage.name == "compensated":  # camera motion from the confident matches moves the rest
+                flow = self._camera(rows, np.concatenate(took_d), np.concatenate(took_t), gap, pc, d, free_t)
+                if flow is None:
+                    continue
+                pc[free_t], psize[free_t] = predicted(rows[free_t])
+            want = {"confident": confident, "low": ~confident, "left": np.ones_like(confident)}[stage.dets]
+            a = np.flatnonzero(free_d & want)
+            b = np.flatnonzero(free_t & np.isin(T.state[rows], stage.tracks))
+            if stage.reference == "predicted":
+                ref = self._refs(rows[b], pc[b], psize[b])
+            else:
+                ref = self._refs(rows[b], T.pos[rows[b]], T.size[rows[b]])
+            sub = S.Dets([d.crops[k] for k in a], d.boxes[a], d.areas[a], d.centres[a], d.scores[a],
+                         None if d.emb is None else d.emb[a])
+            pairs = S.match(stage, cfg, c, sub, ref)
+            pa = np.array([a[i] for i, _ in pairs], np.int64)
+            pb = np.array([b[j] for _, j in pairs], np.int64)
+            free_d[pa] = False
+            free_t[pb] = False
+            took_d.append(pa)
+            took_t.append(pb)
+            self.last_stages.setdefault(stage.name, []).extend(
+                (int(k), int(T.track_id[rows[j]])) for k, j in zip(pa, pb))
+        pa, pb = np.concatenate(took_d), np.concatenate(took_t)
+        self._update(t, rows[pb], d, pa)
+        born = np.flatnonzero(free_d & confident)
+        new = T.add(c, t, [d.crops[k] for k in born], d.boxes[born], d.areas[born], d.centres[born],
+                    None if d.emb is None else d.emb[born], vel=flow)
+        return np.concatenate([rows[pb], new]), np.concatenate([pa, born])
+
+    def _camera(self, rows, pa, pb, gap, pc, d, free_t):
+        """Camera motion from the first-stage matches of moving tracks seen in the previous
+        frame; moves the tracks left unmatched. Returns the flow (for new tracks) or None."""
+        T = self.tracks
+        ok = (gap[pb] == 1) & T.has_vel[rows[pb]]
+        est = motion.camera_motion(d.centres[pa[ok]], pc[pb[ok]], T.pos[rows[pb[ok]]], self.config.motion.cmc_min_tracks)
+        if est is None:
+            return None
+        residual, flow = est
+        r = rows[free_t]
+        T.pos[r] = motion.compensate(T.pos[r], T.has_vel[r], residual, flow)
+        return flow
+
+    def _update(self, t: int, r: np.ndarray, d: S.Dets, k: np.ndarray) -> None:
+        """Tracks r take detections k: mask, centre, motion (observation-centric), embedding."""
+        if not len(r):
+            return
+        T, cfg = self.tracks, self.config
+        z_log = 0.5 * np.log(np.maximum(d.areas[k].astype(np.float64), 1.0))
+        T.pos[r], T.log_size[r], T.vel[r], T.vlog[r] = motion.update(
+            T.pos[r], T.log_size[r], T.vel[r], T.vlog[r], T.has_vel[r], d.centres[k], z_log, t - T.last_frame[r],
+            cfg.motion.momentum)
+        T.has_vel[r] = True
+        T.obs[r] = d.centres[k]
+        T.boxes[r] = d.boxes[k]
+        T.areas[r] = d.areas[k]
+        T.last_frame[r] = t
+        T.hits[r] += 1
+        m = cfg.appearance.momentum
+        for i, j in zip(r.tolist(), k.tolist()):
+            T.crops[i] = np.ascontiguousarray(d.crops[j])
+            if d.emb is not None:
+                e = T.emb[i]
+                T.emb[i] = d.emb[j].copy() if e is None or m == 0 else m * e + (1 - m) * d.emb[j]
+
+    def _finish(self, t: int, det_track: np.ndarray, n_old: int) -> np.ndarray:
+        """Transition every track; ids for the newly confirmed; -> the id of each detection."""
+        T, cfg = self.tracks, self.config
+        matched = np.zeros(len(T), bool)
+        matched[det_track[det_track >= 0]] = True
+        horizon = np.array([cfg.horizon(e is not None) for e in T.emb], np.int64)
+        T.state = transition(T.state, matched, T.hits, t - T.last_frame, horizon, cfg.lifecycle.min_hits)
+        for i in np.flatnonzero((T.state == State.ACTIVE) & (T.track_id < 0)):
+            T.track_id[i] = self._new_id(int(T.cls[i]))
+        ids = np.full(len(det_track), -1, np.int64)
+        has = det_track >= 0
+        ok = has.copy()
+        ok[has] = T.state[det_track[has]] == State.ACTIVE
+        ids[ok] = T.track_id[det_track[ok]]
+        T.keep(T.state != State.REMOVED)
+        return ids
 
     @staticmethod
     def _disjoint(out: Detections, out_idx, sel, crops, boxes) -> Detections:
@@ -167,115 +263,6 @@ class Tracker:
                 bms[i, y0:y1, x0:x1] = c
         res = Detections(h, w, out.classes, out.scores, out.ids, rles=rles, bitmaps=bms, embeddings=out.embeddings)
         return res if keep.all() else res.select(keep)
-
-    @staticmethod
-    def _coast(t, p, pairs, tracks, det_centres, pred) -> None:
-        """coast_flow: the median error of the predictions of matched tracks seen in the previous
-        frame moves the predictions (and velocities) of the tracks left unmatched."""
-        r = Tracker._median_shift(t, pairs, tracks, det_centres, pred, p.coast_flow, moving_only=True)
-        if r is None:
-            return
-        matched = {b for _, b in pairs}
-        for b, tr in enumerate(tracks):
-            if b not in matched and tr.velocity is not None:
-                tr.coast(t, r, p.coast_flow_velocity)
-
-    @staticmethod
-    def _flow(t, pairs, tracks, det_centres, min_tracks):
-        """Median displacement (the image flow) of the matched tracks seen in the previous
-        frame, when there are at least min_tracks of them; else None."""
-        was = np.array([tr.centre for tr in tracks], dtype=np.float64).reshape(len(tracks), 2)
-        return Tracker._median_shift(t, pairs, tracks, det_centres, was, min_tracks)
-
-    @staticmethod
-    def _median_shift(t, pairs, tracks, det_centres, ref, min_tracks, moving_only=False):
-        """Per-axis median of det_centres[a] - ref[b] over the matched pairs (a, b) whose track
-        was seen in the previous frame (and has a velocity, if moving_only), when there are at
-        least min_tracks of them; else None."""
-        prev = [(a, b) for a, b in pairs
-                if tracks[b].last_frame == t - 1 and (not moving_only or tracks[b].velocity is not None)]
-        if len(prev) < min_tracks:
-            return None
-        d = np.sort(det_centres[[a for a, _ in prev]] - ref[[b for _, b in prev]], axis=0)  # median per axis
-        m = (d[(len(d) - 1) // 2] + d[len(d) // 2]) / 2  # (np.median gives the same, 7x slower at this size)
-        return (float(m[0]), float(m[1]))
-
-    def _associate(self, t, p, tracks, di, sel, crops, boxes, areas, centres, emb):
-        m = len(tracks)
-        # constant-velocity prediction of centre, scale and mask shift, vectorised over tracks
-        last = np.fromiter((tr.last_frame for tr in tracks), dtype=np.float64, count=m)
-        gap = t - last
-        tc = np.array([tr.centre for tr in tracks], dtype=np.float64).reshape(m, 2)
-        ta = np.fromiter((tr.area for tr in tracks), dtype=np.float64, count=m)
-        tsize = np.sqrt(np.maximum(ta, 1.0))
-        has_v = np.fromiter((tr.velocity is not None for tr in tracks), dtype=bool, count=m)
-        pc, psize, shift = tc, tsize, None
-        if p.motion and has_v.any():
-            vel = np.array([tr.velocity if tr.velocity is not None else (0.0, 0.0) for tr in tracks],
-                           dtype=np.float64).reshape(m, 2)
-            rate = np.fromiter((tr.scale_rate for tr in tracks), dtype=np.float64, count=m)
-            g = np.minimum(gap, p.max_predict_gap)
-            d = vel * g[:, None] + np.array([tr.offset for tr in tracks], dtype=np.float64).reshape(m, 2)
-            pc = tc + d
-            psize = tsize * np.clip(rate ** g, 0.5, 2.0)
-            if p.iou_motion:
-                shift = np.round(d).astype(np.int64)
-        dc = centres[di]
-        dist = np.sqrt(((dc[:, None, :] - pc[None, :, :]) ** 2).sum(-1))
-        gi = None  # flow_fallback: tracks born in the previous frame, moved by the flow's guess
-        if p.flow_fallback and shift is not None:
-            once = np.fromiter((tr.hits == 1 for tr in tracks), dtype=bool, count=m)
-            gi = np.flatnonzero(has_v & (gap == 1) & once)
-            if len(gi):
-                still = np.sqrt(((dc[:, None, :] - tc[None, gi, :]) ** 2).sum(-1))
-                dist[:, gi] = np.minimum(dist[:, gi], still)
-            else:
-                gi = None
-        dists = None
-        if emb is not None:
-            tem = [tr.embedding for tr in tracks]
-            if all(e is not None for e in tem):
-                dists = A.embedding_distance(emb[sel[di]], np.stack(tem))
-        # embedding-aware rules (module docstring of motskit.tracking.config): far pairs are
-        # vetoed, close pairs skip min_iou / area ratio and get a wider (or no) gate, and
-        # tracks past keep_alive (kept up to reid_keep_alive) are matched by close pairs only
-        close = np.zeros((len(di), m), dtype=bool)
-        valid = np.ones((len(di), m), dtype=bool)
-        if dists is not None:
-            if p.emb_close > 0:
-                close = dists <= p.emb_close
-            if p.emb_max_dist > 0:
-                valid &= dists <= p.emb_max_dist
-        valid &= close | (gap <= p.keep_alive)[None, :]
-        if p.gate:
-            base = np.full(m, p.gate_base)
-            if p.gate_new > 0:
-                base[~has_v] = p.gate_new
-            limit = psize * (base + p.gate_growth * (gap - 1))
-            inside = dist <= limit[None, :]
-            if close.any():
-                inside |= close & ((dist <= p.emb_close_gate * limit[None, :]) if p.emb_close_gate > 0 else True)
-            valid &= inside
-        if p.gate_max_area_ratio > 0:
-            r = areas[di][:, None] / ta[None, :]
-            valid &= (r <= p.gate_max_area_ratio) & (r >= 1.0 / p.gate_max_area_ratio) | close
-        tb = np.array([tr.box for tr in tracks], dtype=np.int64).reshape(m, 4)
-        need = None
-        if p.min_iou > 0:  # pairs that must overlap by min_iou (IoU skipped where it cannot)
-            need = np.ones(m, dtype=bool) if p.min_iou_max_gap <= 0 else gap <= p.min_iou_max_gap
-            need = need[None, :] & ~close
-        iou = A.pairwise_iou([crops[k] for k in di], boxes[di], areas[di], [tr.crop for tr in tracks],
-                             tb, ta.astype(np.int64), shift, candidates=valid,
-                             at_least=None if need is None else np.where(need, p.min_iou, 0.0))
-        if gi is not None:  # ... and overlapped with their unmoved mask
-            iou[:, gi] = np.maximum(iou[:, gi], A.pairwise_iou(
-                [crops[k] for k in di], boxes[di], areas[di], [tracks[j].crop for j in gi], tb[gi],
-                ta[gi].astype(np.int64), None, candidates=valid[:, gi]))
-        sim = A.similarity(p, iou, dists, dist / np.maximum(psize, 1.0)[None, :])
-        valid &= sim > p.threshold
-        if need is not None:
-            valid &= (iou >= p.min_iou) | ~need
-        return A.solve(sim, valid, p.emb_cost_limit if dists is not None else p.cost_limit), pc
 
     @staticmethod
     def _subset(dets: Detections, idx: np.ndarray) -> Detections:

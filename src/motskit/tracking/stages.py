@@ -1,0 +1,127 @@
+"""Association as a list of named stages.
+
+Each stage matches the detections it takes against the tracks still unmatched, with the
+Hungarian method on a cost made of named terms and restricted by gates:
+
+    terms:  embedding   s * (o - D)          D = distance to the track's embedding memory
+            mask_iou    w * IoU(det, reference mask)
+            centre      -centre_weight * |det centre - reference centre| / reference size
+    gates:  sim > threshold; centre distance <= size * (limit + growth * (gap - 1));
+            IoU >= min_iou; area ratio; with embeddings: D <= max_dist, and a "close" pair
+            (D <= close) skips the geometric gates and may re-identify a track kept past
+            keep_alive (up to reid_keep_alive)
+    limit:  a pair must cost (-sim) less than the cost limit against leaving both unmatched
+
+The reference of a track is its prediction (centre, size and motion-shifted mask) or, for the
+recovery stage, its last observation moved only by the camera motion compensated since.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from motskit.tracking import association as A
+from motskit.tracking.config import TrackerConfig
+from motskit.tracking.track import State
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    dets: str  # "confident" (score >= birth_score), "low" (below it) or "left" (any not yet matched)
+    tracks: tuple  # states of the (still unmatched) tracks it takes
+    reference: str  # "predicted" or "last"
+    gate: str  # the Gate field with the centre limit at a 1-frame gap
+
+
+STAGES = (
+    Stage("confident", "confident", (State.TENTATIVE, State.ACTIVE, State.LOST), "predicted", "centre"),
+    # after the camera motion estimated from the confident matches has moved the other tracks
+    Stage("compensated", "confident", (State.TENTATIVE, State.ACTIVE, State.LOST), "predicted", "centre"),
+    # ByteTrack: a low-score detection may continue a track, after the confident ones, never start one
+    Stage("low-score", "low", (State.TENTATIVE, State.ACTIVE, State.LOST), "predicted", "centre"),
+    # OC-SORT's recovery: a track whose prediction went wrong is looked for where it was last seen
+    Stage("recovery", "left", (State.TENTATIVE, State.ACTIVE, State.LOST), "last", "recovery"),
+)
+
+
+def enabled(cfg: TrackerConfig) -> list[Stage]:
+    """The stages a config runs (a stage without detections or without a gate is skipped)."""
+    on = {"confident": True, "compensated": cfg.motion.cmc_min_tracks > 0, "low-score": cfg.lifecycle.birth_score > 0, "recovery": cfg.gate.recovery > 0}
+    return [s for s in STAGES if on[s.name]]
+
+
+@dataclass
+class Dets:
+    """One class's detections of a frame: box crops, int boxes, areas, centres, embeddings."""
+
+    crops: list
+    boxes: np.ndarray
+    areas: np.ndarray
+    centres: np.ndarray
+    scores: np.ndarray
+    emb: np.ndarray | None
+
+
+@dataclass
+class Refs:
+    """Tracks as a stage sees them: reference centre, size and integer mask shift, plus what
+    the gates need."""
+
+    centre: np.ndarray
+    size: np.ndarray
+    shift: np.ndarray
+    gap: np.ndarray
+    has_vel: np.ndarray
+    crops: list
+    boxes: np.ndarray
+    areas: np.ndarray
+    emb: list
+
+
+def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs):
+    """(sim (Nd, Nt), valid (Nd, Nt), cost limit) of one stage."""
+    cs, g, ap = cfg.params(cls), cfg.gate, cfg.appearance
+    nd, nt = len(d.areas), len(r.gap)
+    dist = np.sqrt(((d.centres[:, None, :] - r.centre[None, :, :]) ** 2).sum(-1))
+    dn = dist / np.maximum(r.size, 1.0)[None, :]
+    emb_d = None
+    if d.emb is not None and all(e is not None for e in r.emb):
+        emb_d = A.embedding_distance(d.emb, np.stack(r.emb))
+    close = np.zeros((nd, nt), bool)
+    valid = np.ones((nd, nt), bool)
+    if emb_d is not None:
+        if ap.close > 0:
+            close = emb_d <= ap.close
+        if ap.max_dist > 0:
+            valid &= emb_d <= ap.max_dist
+    valid &= close | (r.gap <= cfg.lifecycle.keep_alive)[None, :]
+    limit0 = getattr(g, stage.gate)
+    if limit0 > 0:
+        base = np.full(nt, limit0)
+        if stage.gate == "centre" and g.new > 0:
+            base[~r.has_vel] = g.new
+        valid &= (dn <= (base + g.growth * (r.gap - 1))[None, :]) | close
+    if g.area_ratio > 0:
+        ratio = d.areas[:, None] / np.maximum(r.size ** 2, 1.0)[None, :]
+        valid &= ((ratio <= g.area_ratio) & (ratio >= 1.0 / g.area_ratio)) | close
+    need = np.where(close, 0.0, g.min_iou) if g.min_iou > 0 else None
+    iou = A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift, candidates=valid,
+                         at_least=need)
+    sim = cs.emb_scale * (cs.emb_offset - (0.0 if emb_d is None else emb_d)) + cs.iou_weight * iou
+    if cfg.similarity.centre_weight:
+        sim = sim - cfg.similarity.centre_weight * dn
+    valid &= sim > cs.threshold
+    if need is not None:
+        valid &= iou >= need
+    return sim, valid, ap.cost_limit if emb_d is not None else cfg.similarity.cost_limit
+
+
+def match(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs) -> list[tuple[int, int]]:
+    """(detection, track) pairs of one stage, indices into d and r."""
+    if len(d.areas) == 0 or len(r.gap) == 0:
+        return []
+    sim, valid, limit = cost(stage, cfg, cls, d, r)
+    return A.solve(sim, valid, limit)
