@@ -37,6 +37,7 @@ import argparse
 import contextlib
 import dataclasses
 import io
+import json
 import logging
 import sys
 import time
@@ -254,10 +255,9 @@ def make_dets(gt: dict[str, Sequence], cls_name: str, profile: str, seed: int) -
 
 
 def baseline_config() -> TrackerConfig:
-    """IoU-only Hungarian: last-mask IoU >= 0.3, immediate birth, keep-alive 30, no gate."""
-    sim = dict(emb_scale=0.0, emb_offset=0.0, iou_weight=1.0, threshold=0.0)
-    return cfgmod.from_dict(TrackerConfig, {"car": sim, "pedestrian": sim, "gate": {"min_iou": 0.3},
-                                            "lifecycle": {"keep_alive": 30}})
+    """IoU-only Hungarian: last-mask IoU > 0.3, immediate birth, keep-alive 30, no gate."""
+    sim = dict(emb_scale=0.0, emb_offset=0.0, iou_weight=1.0, threshold=0.3)
+    return cfgmod.from_dict(TrackerConfig, {"car": sim, "pedestrian": sim, "lifecycle": {"keep_alive": 30}})
 
 
 def _stripped(d: Detections | None, h: int, w: int) -> Detections:
@@ -489,10 +489,13 @@ def run(a) -> tuple[list[dict], list[dict]]:
     if a.methods:
         meths = {k: v for k, v in meths.items() if k in set(a.methods) | {"clean-oracle"}}
     rows = []
-    for cls_name in a.classes:
-        gt = load_class(root, cls_name, split_names(root, cls_name, a.split), a.max_frames)
+    gts = {c: load_class(root, c, split_names(root, c, a.split), a.max_frames) for c in a.classes}
+    partial = H.RESULTS / f"{Path(a.out).name}.partial.jsonl"
+    partial.unlink(missing_ok=True)
+    for seed in a.seeds:  # seed-major: a run cut short still has every profile for the first seeds
         for prof in a.profiles:
-            for seed in a.seeds:
+            for cls_name in a.classes:
+                gt = gts[cls_name]
                 t0 = time.perf_counter()
                 dets = make_dets(gt, cls_name, prof, seed)
                 res = evaluate_methods(gt, dets, cls_name, meths)
@@ -502,9 +505,12 @@ def run(a) -> tuple[list[dict], list[dict]]:
                     r["HOTA_frac"] = r["HOTA"] / clean["HOTA"] if clean["HOTA"] else float("nan")
                     r["AssA_frac"] = r["AssA"] / clean["AssA"] if clean["AssA"] else float("nan")
                     rows.append(r)
+                    with open(partial, "a") as f:
+                        f.write(json.dumps(r, default=float) + "\n")
                 print(f"{cls_name} {prof} seed {seed}: " + ", ".join(
                     f"{n} {100 * r['HOTA']:.1f}" for n, r in res.items()) + f"  ({time.perf_counter() - t0:.0f} s)",
                     flush=True)
+    partial.unlink()  # complete: the result file has everything
     return rows, aggregate(rows)
 
 
@@ -531,6 +537,7 @@ def parser():
     p.add_argument("--methods", nargs="+", default=None, help="subset of methods (clean-oracle always runs)")
     p.add_argument("--peers", default=None, help="folder with BoxMOT installed apart (pip --target)")
     p.add_argument("--timing", action="store_true", help="also the dense timing run (~30 car masks per frame)")
+    p.add_argument("--timing-only", action="store_true", help="only the dense timing run")
     p.add_argument("--out", default="association", help="benchmarks/results/<OUT>.json")
     return p
 
@@ -543,12 +550,15 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     record = H.record(a, seed=a.seeds[0])
-    rows, agg = run(a)
+    rows, agg = ([], []) if a.timing_only else run(a)
     print_tables(agg)
+    if a.timing_only and a.peers:
+        sys.path.insert(0, a.peers)
+        logging.getLogger("boxmot").setLevel(logging.ERROR)
     extra = {"aggregate": agg, "profiles": {k: dataclasses.asdict(v) for k, v in PROFILES.items()},
              "tune_sequences": TUNE, "tune_profiles": TUNE_PROFILES,
              "configs": {n: cfgmod.to_dict(load_tracker_config(n)) for n in ("pointtrack", "paper", "default")}}
-    if a.timing:
+    if a.timing or a.timing_only:
         extra["dense_timing"] = dt = dense_timing(Path(a.root), bool(a.peers))
         print(f"\ndense timing ({dt['objects_per_frame']:.1f} car masks/frame, {dt['frames']} frames, min of "
               f"interleaved runs): " + ", ".join(f"{k} {v:.2f} ms" for k, v in dt["ms_per_frame"].items()))

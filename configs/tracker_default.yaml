@@ -10,16 +10,11 @@ pedestrian:
   emb_offset: 0.0
   iou_weight: 0.4018455127251079
   threshold: -9.089978404524484
-similarity:
-  centre_weight: 0.0
-  cost_limit: 0.05
 gate:
   centre: 1.0
-  growth: 0.0
   new: 2.0
-  min_iou: 0.05
-  area_ratio: 0.0
-  recovery: 0.0
+  area_ratio: 3.0
+  recovery: 1.0
 motion:
   predict: true
   momentum: 0.5
@@ -32,7 +27,7 @@ appearance:
   reid_keep_alive: 60
 lifecycle:
   keep_alive: 10
-  birth_score: 0.5
+  birth_score: 0.4
   min_hits: 1
 stitch:
   max_gap: 3

@@ -10,14 +10,9 @@ pedestrian:
   emb_offset: 0.0
   iou_weight: 0.4018455127251079
   threshold: -9.089978404524484
-similarity:
-  centre_weight: 0.0
-  cost_limit: 0.0
 gate:
   centre: 1.0
-  growth: 0.0
   new: 0.0
-  min_iou: 0.0
   area_ratio: 0.0
   recovery: 0.0
 motion:

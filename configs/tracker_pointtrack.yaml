@@ -10,14 +10,9 @@ pedestrian:
   emb_offset: 9.4471
   iou_weight: 0.54
   threshold: 0.4799
-similarity:
-  centre_weight: 0.0
-  cost_limit: 0.0
 gate:
   centre: 0.0
-  growth: 0.0
   new: 0.0
-  min_iou: 0.0
   area_ratio: 0.0
   recovery: 0.0
 motion:

@@ -75,8 +75,10 @@ def test_config_is_small_and_every_field_has_bounds():
             elif not isinstance(v, bool):
                 assert "bounds" in f.metadata, f.name
     walk(TrackerConfig())
-    with pytest.raises(ValueError, match="gate.min_iou"):
-        load_tracker_config("default", {"gate": {"min_iou": 1.5}})
+    with pytest.raises(ValueError, match="gate.area_ratio"):
+        load_tracker_config("default", {"gate": {"area_ratio": 0.5}})
+    with pytest.raises(ValueError, match="lifecycle.birth_score"):
+        load_tracker_config("default", {"lifecycle": {"birth_score": 1.5}})
     with pytest.raises(ValueError, match="motion.momentum"):
         load_tracker_config("default", {"motion": {"momentum": -0.1}})
     with pytest.raises(ValueError, match="lifecycle.min_hits"):
@@ -139,7 +141,7 @@ def test_keep_alive(gap, same):
 def test_stage_list_of_each_preset():
     names = lambda n: [s.name for s in S.enabled(load_tracker_config(n))]  # noqa: E731
     assert names("pointtrack") == names("paper") == ["confident"]
-    assert names("default")[:3] == ["confident", "compensated", "low-score"]
+    assert names("default") == ["confident", "compensated", "low-score", "recovery"]
     assert [s.name for s in S.enabled(cfg(gate=dict(recovery=1.0)))] == ["confident", "recovery"]
 
 
@@ -157,15 +159,6 @@ def test_without_gate_a_far_detection_takes_the_track():
     tr = Tracker(cfg())
     tr.update(frame([(5, 20, 1)]))
     assert ids_of(tr.update(frame([(100, 40, 1)]))) == [1001]
-
-
-@pytest.mark.parametrize("gap,d,same", [(1, 18, False), (3, 18, True), (5, 29, True), (5, 31, False)])
-def test_gate_grows_with_frames_since_last_seen(gap, d, same):
-    # limit = size * (centre + growth * (gap - 1)) = 10 * (1 + 0.5 * (gap - 1))
-    tr = Tracker(cfg(gate=dict(centre=1.0, growth=0.5)))
-    tr.update(frame([(10, 20, 1)]), frame=0)
-    out = tr.update(frame([(10 + d, 20, 1)]), frame=gap)
-    assert ids_of(out) == ([1001] if same else [1002])
 
 
 @pytest.mark.parametrize("d,same", [(14, True), (16, False)])
@@ -189,14 +182,6 @@ def test_area_ratio_gate_against_the_predicted_size():
     tr = Tracker(cfg(gate=dict(centre=3.0, area_ratio=2.0)))
     tr.update(frame([(10, 10, 1, 1.0, 10, 10)]))
     assert ids_of(tr.update(frame([(10, 10, 1, 1.0, 10, 19)]))) == [1001]
-
-
-@pytest.mark.parametrize("min_iou,same", [(0.0, True), (0.01, False)])
-def test_min_iou(min_iou, same):
-    # a 12 px move of a 10x10 square: inside a 2-size gate, no overlap
-    tr = Tracker(cfg(gate=dict(centre=2.0, min_iou=min_iou)))
-    tr.update(frame([(20, 20, 1)]))
-    assert ids_of(tr.update(frame([(32, 20, 1)]))) == ([1001] if same else [1002])
 
 
 def test_low_score_stage_comes_after_the_confident_one_and_never_births():
@@ -234,16 +219,6 @@ def test_recovery_stage_looks_for_a_track_at_its_last_observation(recovery, ids)
     assert ids_of(out) == ids
     if recovery:
         assert tr.last_stages["recovery"] == [(0, 1001)] and tr.last_stages["confident"] == []
-
-
-@pytest.mark.parametrize("limit,ids", [(0.0, [1001, 1002]), (0.05, [1001, 1003]), (0.3, [1001, 1002])])
-def test_cost_limit_in_the_tracker_without_embeddings(limit, ids):
-    # 10x10 squares A (x=10) and B (x=40); in frame 1 A stays and B is replaced by a square
-    # at x=65: 2.5 sizes from B, inside the 3-size gate, IoU 0, so its similarity is
-    # IoU - 0.1 * 2.5 = -0.25 (cost 0.25): taken without a limit or with a limit above 0.25
-    tr = Tracker(cfg(gate=dict(centre=3.0), similarity=dict(centre_weight=0.1, cost_limit=limit)))
-    tr.update(frame([(10, 5, 1), (40, 5, 1)]))
-    assert ids_of(tr.update(frame([(10, 5, 1), (65, 5, 1)]))) == ids
 
 
 def test_classes_never_share_tracks_and_ids_are_kitti_style():
@@ -298,7 +273,7 @@ def test_paper_preset_is_pointtrack_rule_divided_by_s():
     for a, b in ((pt.car, pa.car), (pt.pedestrian, pa.pedestrian)):
         assert b.iou_weight == pytest.approx(a.iou_weight / a.emb_scale)
         assert b.threshold == pytest.approx(a.threshold / a.emb_scale - a.emb_offset)
-    assert pa.gate.centre == 1.0 and pa.gate.growth == 0 and not pa.motion.predict
+    assert pa.gate.centre == 1.0 and pa.gate.recovery == 0 and not pa.motion.predict
     assert pa.car.iou_weight == pytest.approx(0.733, abs=1e-3)
     assert pa.car.threshold == pytest.approx(-8.001, abs=1e-3)
     assert pa.pedestrian.iou_weight == pytest.approx(0.402, abs=1e-3)
@@ -353,14 +328,14 @@ def test_deterministic_and_reset():
 
 
 def emb_cfg(**sections) -> TrackerConfig:
-    """Gate 1 size, min IoU 0.01, keep-alive 3, threshold -10; embedding rules by sections."""
-    base = dict(car=dict(threshold=-10.0), pedestrian=dict(threshold=-10.0), gate=dict(centre=1.0, min_iou=0.01),
+    """Gate 1 size, keep-alive 3, threshold -10; embedding rules by sections."""
+    base = dict(car=dict(threshold=-10.0), pedestrian=dict(threshold=-10.0), gate=dict(centre=1.0),
                 lifecycle=dict(keep_alive=3))
     return cfg(**cfgmod._deep_update(base, sections))
 
 
 @pytest.mark.parametrize("d,same", [(0.9, True), (1.0, True), (1.1, False)])
-def test_close_embedding_skips_gate_and_min_iou(d, same):
+def test_close_embedding_skips_the_centre_gate(d, same):
     tr = Tracker(emb_cfg(appearance=dict(close=1.0)))
     tr.update(frame([(20, 20, 1)], emb=[[0.0, 0.0]]))
     out = tr.update(frame([(60, 20, 1)], emb=[[d, 0.0]]))
@@ -369,7 +344,7 @@ def test_close_embedding_skips_gate_and_min_iou(d, same):
 
 def test_close_embedding_skips_area_ratio():
     for e1, same in (([0.2, 0.0], True), ([3.0, 0.0], False)):
-        tr = Tracker(emb_cfg(appearance=dict(close=1.0), gate=dict(centre=5.0, area_ratio=2.0, min_iou=0.0)))
+        tr = Tracker(emb_cfg(appearance=dict(close=1.0), gate=dict(centre=5.0, area_ratio=2.0)))
         tr.update(frame([(20, 10, 1, 1.0, 10, 10)], emb=[[0.0, 0.0]]))
         out = tr.update(frame([(20, 10, 1, 1.0, 10, 40)], emb=[e1]))
         assert ids_of(out) == ([1001] if same else [1002])
@@ -419,7 +394,7 @@ def test_cost_limit_with_embeddings_leaves_a_new_object_unmatched_instead_of_a_c
     ea, eb = [0.0, 0.0], [1.0, 0.0]
     en = [0.0, 0.95]
     for limit, want in ((0.0, [1001, 1002]), (1.2, [1001, 1003])):
-        tr = Tracker(emb_cfg(gate=dict(centre=0.0, min_iou=0.0), car=dict(iou_weight=0.0),
+        tr = Tracker(emb_cfg(gate=dict(centre=0.0), car=dict(iou_weight=0.0),
                              appearance=dict(close=2.0, cost_limit=limit)))
         tr.update(frame([(10, 20, 1), (60, 20, 1)], emb=[ea, eb]), frame=0)
         tr.update(frame([(10, 20, 1)], emb=[[0.1, 0.0]]), frame=1)

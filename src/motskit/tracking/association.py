@@ -62,15 +62,10 @@ def _windows(lo: np.ndarray, hi: np.ndarray, box: np.ndarray) -> list:
     return np.stack([lo[:, 1] - box[:, 1], hi[:, 1] - box[:, 1], lo[:, 0] - box[:, 0], hi[:, 0] - box[:, 0]], 1).tolist()
 
 
-def pairwise_iou(
-    crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=None, candidates=None, at_least=None
-) -> np.ndarray:
+def pairwise_iou(crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=None, candidates=None) -> np.ndarray:
     """IoU of masks a_i and b_j, with b_j moved by the integer shift_b[j] = (dx, dy).
 
     candidates: optional (Na, Nb) bool; IoU is computed only there (0 elsewhere).
-    at_least: optional (Na, Nb) floats; pairs whose IoU cannot reach it (bounded by the box
-    overlap: intersection <= min(overlap area, area_a, area_b)) are skipped (0), as a caller
-    that rejects IoU < at_least would reject them anyway.
     """
     na, nb = len(crops_a), len(crops_b)
     out = np.zeros((na, nb), dtype=np.float64)
@@ -90,9 +85,6 @@ def pairwise_iou(
     hi = np.minimum(ba[:, 2:], bb[:, 2:])
     hit = (hi > lo).all(1)
     aa, ab = areas_a[ii], areas_b[jj]
-    if at_least is not None:
-        ub = np.minimum((hi - lo).prod(1), np.minimum(aa, ab))
-        hit &= ub >= at_least[ii, jj] * (aa + ab - ub)
     if not hit.any():
         return out
     ii, jj, ba, bb, lo, hi, aa, ab = (x[hit] for x in (ii, jj, ba, bb, lo, hi, aa, ab))

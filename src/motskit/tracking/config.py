@@ -4,13 +4,12 @@ Only the similarity of a pair is per class (PointTrack fitted it per class, spec
 other rule is one rule for both classes. For a detection i and a track j of one class:
 
     sim = s * (o - D(e_i, e_j)) + w * IoU(mask_i, reference mask of j)
-          - centre_weight * |R(C_i) - reference centre of j| / reference size of j
 
 D is the embedding distance to the track's memory (taken as 0 without embeddings), the
-reference is the track's predicted centre, size and motion-shifted mask (or its last
-observation for the recovery stage), size = sqrt(mask area). A pair is a candidate only when
-sim > threshold and it passes the gates; see motskit.tracking.stages for the stages and
-motskit.tracking.motion for the motion model.
+reference mask is the track's last mask moved to its prediction (or, for the recovery stage,
+left at its last observation). A pair is a candidate only when sim > threshold and it passes
+the gates (normalised centre distance, area ratio, embedding rules); see
+motskit.tracking.stages for the stages and motskit.tracking.motion for the motion model.
 
 Presets live here in code (`PRESETS`, overrides of the defaults); configs/tracker_<name>.yaml
 mirror them exactly (a test checks this). Bounds are declared in field metadata
@@ -42,19 +41,11 @@ class ClassSimilarity:
 
 
 @dataclass
-class Similarity:
-    centre_weight: float = _f(0.0, 0.0)  # subtracts this * centre distance / size
-    cost_limit: float = _f(0.0, 0.0)  # geometry only: a pair must cost (-sim) less than this (0: off)
-
-
-@dataclass
 class Gate:
-    centre: float = _f(0.0, 0.0)  # centre distance <= this * size at a 1-frame gap (0: no gate)
-    growth: float = _f(0.0, 0.0)  # ... plus this * size per further frame of gap
+    centre: float = _f(0.0, 0.0)  # centre distance <= this * predicted size (0: no gate)
     new: float = _f(0.0, 0.0)  # `centre` for tracks without a velocity yet (0: same as centre)
-    min_iou: float = _f(0.0, 0.0, 1.0)  # mask IoU with the reference mask at least this
-    area_ratio: float = _f(0.0, 0.0)  # areas differ by at most this factor (0: off; else >= 1)
-    recovery: float = _f(0.0, 0.0)  # recovery stage gate at the last observation (0: no such stage)
+    area_ratio: float = _f(0.0, 0.0)  # areas differ from the predicted one by at most this factor (0: off; else >= 1)
+    recovery: float = _f(0.0, 0.0)  # recovery stage: centre distance <= this * size at the last observation (0: no such stage)
 
 
 @dataclass
@@ -100,7 +91,6 @@ class TrackerConfig:
 
     car: ClassSimilarity = field(default_factory=ClassSimilarity)
     pedestrian: ClassSimilarity = field(default_factory=ClassSimilarity)
-    similarity: Similarity = field(default_factory=Similarity)
     gate: Gate = field(default_factory=Gate)
     motion: Motion = field(default_factory=Motion)
     appearance: Appearance = field(default_factory=Appearance)
@@ -151,12 +141,11 @@ _PAPER = dict(_PAPER_SIM, gate=dict(centre=1.0), lifecycle=dict(keep_alive=30))
 # the TUNE sequences only (trials in benchmarks/results/tuning/).
 _DEFAULT = dict(
     _PAPER_SIM,
-    similarity=dict(centre_weight=0.0, cost_limit=0.05),
-    gate=dict(centre=1.0, growth=0.0, new=2.0, min_iou=0.05, area_ratio=0.0, recovery=0.0),
+    gate=dict(centre=1.0, new=2.0, area_ratio=3.0, recovery=1.0),
     motion=dict(predict=True, momentum=0.5, cmc_min_tracks=3),
     # embedding scale of the bundled synthetic embedder: same object ~0.3 apart, others ~2.3
     appearance=dict(momentum=0.8, max_dist=2.0, close=1.0, cost_limit=2.5, reid_keep_alive=60),
-    lifecycle=dict(keep_alive=10, birth_score=0.5, min_hits=1),
+    lifecycle=dict(keep_alive=10, birth_score=0.4, min_hits=1),
     stitch=dict(max_gap=3),
 )
 

@@ -5,12 +5,12 @@ Hungarian method on a cost made of named terms and restricted by gates:
 
     terms:  embedding   s * (o - D)          D = distance to the track's embedding memory
             mask_iou    w * IoU(det, reference mask)
-            centre      -centre_weight * |det centre - reference centre| / reference size
-    gates:  sim > threshold; centre distance <= size * (limit + growth * (gap - 1));
-            IoU >= min_iou; area ratio; with embeddings: D <= max_dist, and a "close" pair
-            (D <= close) skips the geometric gates and may re-identify a track kept past
-            keep_alive (up to reid_keep_alive)
-    limit:  a pair must cost (-sim) less than the cost limit against leaving both unmatched
+    gates:  sim > threshold; normalised centre distance |det centre - reference centre| /
+            reference size <= the stage's limit; area ratio to the reference size; with
+            embeddings: D <= max_dist, and a "close" pair (D <= close) skips the geometric
+            gates and may re-identify a track kept past keep_alive (up to reid_keep_alive)
+    limit:  with embeddings, a pair must cost (-sim) less than appearance.cost_limit
+            against leaving both unmatched (without them -sim <= 0: no limit needed)
 
 The reference of a track is its prediction (centre, size and motion-shifted mask) or, for the
 recovery stage, its last observation moved only by the camera motion compensated since.
@@ -98,25 +98,19 @@ def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs):
         if ap.max_dist > 0:
             valid &= emb_d <= ap.max_dist
     valid &= close | (r.gap <= cfg.lifecycle.keep_alive)[None, :]
-    limit0 = getattr(g, stage.gate)
-    if limit0 > 0:
-        base = np.full(nt, limit0)
+    limit = getattr(g, stage.gate)
+    if limit > 0:
+        base = np.full(nt, limit)
         if stage.gate == "centre" and g.new > 0:
             base[~r.has_vel] = g.new
-        valid &= (dn <= (base + g.growth * (r.gap - 1))[None, :]) | close
+        valid &= (dn <= base[None, :]) | close
     if g.area_ratio > 0:
         ratio = d.areas[:, None] / np.maximum(r.size ** 2, 1.0)[None, :]
         valid &= ((ratio <= g.area_ratio) & (ratio >= 1.0 / g.area_ratio)) | close
-    need = np.where(close, 0.0, g.min_iou) if g.min_iou > 0 else None
-    iou = A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift, candidates=valid,
-                         at_least=need)
+    iou = A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift, candidates=valid)
     sim = cs.emb_scale * (cs.emb_offset - (0.0 if emb_d is None else emb_d)) + cs.iou_weight * iou
-    if cfg.similarity.centre_weight:
-        sim = sim - cfg.similarity.centre_weight * dn
     valid &= sim > cs.threshold
-    if need is not None:
-        valid &= iou >= need
-    return sim, valid, ap.cost_limit if emb_d is not None else cfg.similarity.cost_limit
+    return sim, valid, ap.cost_limit if emb_d is not None else 0.0
 
 
 def match(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs) -> list[tuple[int, int]]:
