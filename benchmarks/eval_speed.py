@@ -9,7 +9,11 @@ every number agrees, prints a table, writes JSON and a run record.
 
     python benchmarks/eval_speed.py [--out DIR] [--data DIR] [--repeats N]
 
-The last line reads `eval seconds: motskit <s> trackeval <s>` (wall clock, best of repeats).
+Correctness is checked first (untimed); then motskit and TrackEval run in interleaved rounds
+(benchmarks/_harness.py: the order alternates, wall and process CPU time of each, minimum and
+median), and motskit's two parts (read + validate, evaluate) are timed separately. Writes
+benchmarks/results/eval_speed.json (run record + rows). The last line reads
+`eval seconds (min wall): motskit <s> trackeval <s>`.
 """
 
 from __future__ import annotations
@@ -17,10 +21,8 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import os
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -57,21 +59,13 @@ def generate(data: Path, seed: int, sequences: int, frames: int) -> dict[str, in
 def run_motskit(gt_dir, res_dir):
     from motskit.eval import evaluate, load_for_eval
 
-    w0, c0 = time.perf_counter(), time.process_time()
     gt, res = load_for_eval(gt_dir, res_dir)
-    w1, c1 = time.perf_counter(), time.process_time()
     rep = evaluate(gt, res, validate=False)  # read_txt has validated everything
-    w2, c2 = time.perf_counter(), time.process_time()
-    n = sum(len(d) for s in gt.values() for d in s.frames.values())
-    m = sum(len(d) for s in res.values() for d in s.frames.values())
-    return rep, dict(wall=w2 - w0, cpu=c2 - c0, read_wall=w1 - w0, eval_wall=w2 - w1, gt_masks=n, res_masks=m,
-                     frames=sum(s.num_frames for s in gt.values()))
+    return rep, gt, res
 
 
 def run_trackeval(oracle, gt_dir, res_dir, lengths):
-    w0, c0 = time.perf_counter(), time.process_time()
-    te = oracle.run_trackeval(gt_dir, res_dir, lengths)
-    return te, dict(wall=time.perf_counter() - w0, cpu=time.process_time() - c0)
+    return oracle.run_trackeval(gt_dir, res_dir, lengths)
 
 
 def compare(oracle, rep, te) -> dict:
@@ -90,13 +84,18 @@ def compare(oracle, rep, te) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", default="benchmarks/results", help="folder for eval_speed.json and the run record")
+    ap.add_argument("--out", default=None, help="folder for eval_speed.json (default benchmarks/results)")
     ap.add_argument("--data", default=None, help="folder to generate the data in (reused if present)")
     ap.add_argument("--sequences", type=int, default=6)
     ap.add_argument("--frames", type=int, default=500)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--repeats", type=int, default=5, help="interleaved rounds (motskit, TrackEval)")
+    ap.add_argument("--warmup", type=int, default=0, help="untimed rounds first (the file cache is warm anyway "
+                    "after generating or a first check run)")
     args = ap.parse_args(argv)
+    import _harness as H
+
+    run = H.record(args, seed=args.seed)
     oracle = _load(REPO / "tests" / "eval" / "trackeval_oracle.py", "trackeval_oracle")
     tmp = None
     if args.data is None:
@@ -108,50 +107,60 @@ def main(argv=None) -> int:
     lengths = generate(data, args.seed, args.sequences, args.frames)
     gt_dir, res_dir = data / "gt", data / "res"
 
-    ms, ts = [], []
-    for _ in range(args.repeats):
-        rep, m = run_motskit(gt_dir, res_dir)
-        ms.append(m)
-        te, t = run_trackeval(oracle, gt_dir, res_dir, lengths)
-        ts.append(t)
+    # correctness first (untimed; also warms the file cache for both)
+    rep, gt, res = run_motskit(gt_dir, res_dir)
+    te = run_trackeval(oracle, gt_dir, res_dir, lengths)
     agree = compare(oracle, rep, te)
-    m_best = min(ms, key=lambda x: x["wall"])
-    t_best = min(ts, key=lambda x: x["wall"])
+    n_gt = sum(len(d) for s in gt.values() for d in s.frames.values())
+    n_res = sum(len(d) for s in res.values() for d in s.frames.values())
+    frames = sum(s.num_frames for s in gt.values())
+    del gt, res, te
 
-    rows = [
-        ("motskit (read+validate+evaluate)", m_best["wall"], m_best["cpu"]),
-        ("  of which read + validate txt", m_best["read_wall"], None),
-        ("  of which evaluate", m_best["eval_wall"], None),
-        ("TrackEval 1.3.0 (file-based)", t_best["wall"], t_best["cpu"]),
-    ]
-    print(f"\n{m_best['frames']} frames, {m_best['gt_masks']} GT masks ({m_best['gt_masks'] / m_best['frames']:.1f}/frame), "
-          f"{m_best['res_masks']} result masks, 1242x375, {len(lengths)} sequences; "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
-    print(f"{'':34s} {'wall s':>8s} {'cpu s':>8s}")
-    for name, w, c in rows:
-        print(f"{name:34s} {w:8.2f} {'' if c is None else f'{c:8.2f}'}")
-    print(f"speed-up (wall): {t_best['wall'] / m_best['wall']:.2f}x")
+    # the split of motskit's time: read + validate the txt files, then evaluate
+    from motskit.eval import evaluate, load_for_eval
+
+    loaded = {}
+    parts = H.interleaved({
+        "read + validate": lambda: loaded.update(zip(("gt", "res"), load_for_eval(gt_dir, res_dir))),
+        "evaluate": lambda: evaluate(loaded["gt"], loaded["res"], validate=False) if loaded else None,
+    }, repeats=max(1, args.repeats // 2), warmup=1, rotate=False)
+    loaded.clear()
+    t = H.interleaved({"motskit": lambda: run_motskit(gt_dir, res_dir),
+                       "TrackEval": lambda: run_trackeval(oracle, gt_dir, res_dir, lengths)},
+                      repeats=args.repeats, warmup=args.warmup)
+    sm, sp = t.summary("s"), parts.summary("s")
+    rows = []
+    for name, label in (("motskit", "motskit 0.1.0 (read + validate + evaluate)"), ("TrackEval", "TrackEval 1.3.0 (file-based)")):
+        rows.append({"name": name, "label": label, "wall_s": sm[name]["wall_s"], "cpu_s": sm[name]["cpu_s"]})
+    for name in ("read + validate", "evaluate"):
+        rows.append({"name": f"motskit: {name}", "label": f"  of which {name}", "wall_s": sp[name]["wall_s"],
+                     "cpu_s": sp[name]["cpu_s"]})
+    ratios = {f"{kind}_{stat}": t.ratio("TrackEval", "motskit", stat, kind)
+              for kind in ("wall", "cpu") for stat in ("min", "median")}
+
+    print(f"\n{frames} frames, {n_gt} GT masks ({n_gt / frames:.1f}/frame), {n_res} result masks, 1242x375, "
+          f"{len(lengths)} sequences; {args.repeats} interleaved rounds; load {t.load_before} -> {t.load_after} "
+          f"on {run['machine']['cpus']} CPUs ({run['machine']['cpu_model']})")
+    print(H.table(["", "wall s min", "wall s median", "CPU s min", "CPU s median"],
+                  [[r["label"], r["wall_s"]["min"], r["wall_s"]["median"], r["cpu_s"]["min"], r["cpu_s"]["median"]]
+                   for r in rows]))
+    print("TrackEval / motskit: " + ", ".join(f"{k} {v:.2f}x" for k, v in ratios.items()))
     print(f"agreement: {agree['compared']} numbers compared, {agree['mismatches']} mismatches "
           f"(max abs diff {agree['max_abs_diff']:.3g})")
     print(f"car: sMOTSA {100 * rep.combined['car']['sMOTSA']:.2f} HOTA {100 * rep.combined['car']['HOTA']:.2f}; "
           f"pedestrian: sMOTSA {100 * rep.combined['pedestrian']['sMOTSA']:.2f} "
           f"HOTA {100 * rep.combined['pedestrian']['HOTA']:.2f}")
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    doc = {"motskit": ms, "trackeval": ts, "agreement": agree, "sequences": lengths,
-           "load_average": os.getloadavg(), "cpus": os.cpu_count(),
-           "metrics": {"combined": rep.combined, "mean": rep.mean}}
-    tmpf = out / "eval_speed.json.tmp"
-    tmpf.write_text(json.dumps(doc, indent=2))
-    os.replace(tmpf, out / "eval_speed.json")
-    sys.path.insert(0, str(REPO / "src"))
-    from motskit.runinfo import write_run_record
-
-    write_run_record(out, config=vars(args), seed=args.seed, name="eval_speed.run.json")
+    extra = {"data": {"frames": frames, "gt_masks": n_gt, "res_masks": n_res, "sequences": lengths,
+                      "size": [375, 1242]},
+             "speedup": ratios, "agreement": agree, "load": {"timed": [t.load_before, t.load_after]},
+             "raw_s": {"wall": t.wall, "cpu": t.cpu},
+             "metrics": {"combined": rep.combined, "mean": rep.mean}}
+    p = H.write_result("eval_speed", rows, run, extra, out_dir=args.out)
     if tmp is not None:
         tmp.cleanup()
-    print(f"eval seconds: motskit {m_best['wall']:.2f} trackeval {t_best['wall']:.2f}")
+    print(f"wrote {p}")
+    print(f"eval seconds (min wall): motskit {sm['motskit']['wall_s']['min']:.2f} "
+          f"trackeval {sm['TrackEval']['wall_s']['min']:.2f}")
     return 0 if agree["mismatches"] == 0 else 1
 
 

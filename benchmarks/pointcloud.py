@@ -1,5 +1,4 @@
-"""Point-cloud generation: batched torch (all objects in one pass) vs the numpy per-object
-reference (as PointTrack did it), in one run; plus the embedding network's forward time.
+"""Point-cloud generation: the batched torch builder vs numpy per-object references, two ratios.
 
     .venv/bin/python benchmarks/pointcloud.py [--objects 30] [--small-objects 20] [--repeats 15]
         [--threads 1] [--json benchmarks/results/pointcloud.json] [--data ROOT --seq 0000 --frames 10]
@@ -9,39 +8,45 @@ aspect, elliptic masks, some overlapping, some at the border), uint8 BGR image; 
 (default 30) at the paper's 1000+500 points and at the CPU default 128+64, and
 `--small-objects` (default 20, about what the pipeline sees per frame) at 128+64.
 
-Both sides get the image and the (N, H, W) masks and compute boxes, crops, centres, sampling
-and features. Torch rows:
-  - "boxes from masks": the builder finds the boxes itself (one pass over all masks);
-  - "boxes from RLEs": the embedder's path: the boxes come from the frame's RLEs (what the
-    Detections container holds and the tracker uses anyway); the timed call includes
-    computing them from the RLEs (pycocotools toBbox), the RLE encoding itself is not timed;
-  - "RLEs only" (no speedup column): the embedder's path for detections without bitmaps
-    (files, ground truth): the masks are read from the RLEs without decoding (RLEMasks,
-    built inside the timed call), while the reference would first need decoded bitmaps.
+Two ratios per case, all variants timed in the same interleaved rounds (benchmarks/_harness.py):
+  - kernel ratio: both sides are given the same tight boxes (precomputed, not timed) and do
+    the same work: crops, counts, centres, sampling, features, environment categories looked
+    up at the sampled pixels in the masks whose boxes meet the crop. numpy side:
+    `numpy_with_boxes` below (per object, reads only the object's grown box); torch side:
+    `build_point_clouds(..., boxes=...)`.
+  - system ratio: what each pipeline does per frame. numpy side: the per-object reference
+    `point_clouds_ref` scanning whole frames (np.nonzero over the frame per object and the
+    class unions over the frame, as PointTrack's own code does); torch side: the embedder's
+    path, boxes computed from the frame's RLEs inside the timed call (pycocotools toBbox; the
+    RLE encoding itself is not timed).
+  - masks-only ratio: both sides get only the masks (no boxes): numpy scanning whole frames
+    vs torch finding the boxes itself (one pass over all masks).
+  Also timed: torch reading the masks from the RLEs without decoding (RLEMasks; detections
+  without bitmaps).
+The numpy kernel reference is checked to give the same features as `point_clouds_ref` for the
+same ranks before timing. Ratios are of the minima (and of the medians) over the rounds.
 With --data: GT frames of a KITTI MOTS root as the pipeline benchmark sees them (RLE-only
-detections, ~20 objects) at the CPU default counts (see `frames_case`).
-Times are medians over interleaved repeats, with the load average next to them. The last
-line is `speedup: <numpy / torch (boxes from RLEs)>x` for --objects at 1000+500 on the CPU;
-the line before gives the same ratio with the boxes from the masks.
+detections, ~20 objects) at the CPU default counts (see `frames_case`). The last line is
+`kernel ratio: <x>x, system ratio: <y>x` for --objects at 1000+500 on the CPU.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+import _harness as H
+
 from motskit.data import masks as mk
 from motskit.models.pointtrack.config import EmbedderConfig, PointCloudConfig, cpu_points
 from motskit.models.pointtrack.embedder import build_model
 from motskit.models.pointtrack.pointcloud import RLEMasks, build_point_clouds
-from motskit.models.pointtrack.pointcloud_ref import point_clouds_ref
+from motskit.data.classes import IGNORE
+from motskit.models.pointtrack.config import CATEGORY_CODES, LABEL_IGNORE, LABEL_OTHER_CLASS, LABEL_SAME_CLASS
+from motskit.models.pointtrack.pointcloud_ref import box_code_ref, point_clouds_ref
 
 
 def scene(n: int, seed: int = 0, H: int = 375, W: int = 1242):
@@ -63,20 +68,92 @@ def scene(n: int, seed: int = 0, H: int = 375, W: int = 1242):
 
 
 def timed(fn, sync=None):
-    if sync:
-        sync()
-    t0 = time.perf_counter()
-    fn()
-    if sync:
-        sync()
-    return time.perf_counter() - t0
+    return H.time_call(fn, sync)[0]
 
 
-def compare(img, masks, classes, cfg: PointCloudConfig, repeats: int, dev=torch.device("cpu")) -> dict:
-    """Median ms of the numpy reference and the two torch variants (same frame, interleaved)."""
+_CODES = np.asarray(CATEGORY_CODES, dtype=np.float32)[np.array([0, LABEL_IGNORE, LABEL_OTHER_CLASS, LABEL_SAME_CLASS])]
+
+
+def numpy_with_boxes(image, masks, classes, boxes, cfg: PointCloudConfig, rng=None, fg_idx=None, env_idx=None):
+    """The numpy per-object reference given the tight boxes (x0, y0, x1, y1, exclusive) of all
+    masks: per object, only its grown box is read (mask pixels and environment pixels in
+    row-major order, as `point_clouds_ref`), and the environment categories are looked up at
+    the sampled pixels in the masks whose boxes meet the crop (priority same class > other
+    class > ignore > background, as the torch builder). Same features as `point_clouds_ref`
+    for the same ranks. -> (fg (N, n_fg, 5), env (N, n_env, 8), box (N, 64))."""
+    n = len(masks)
+    H_, W_ = masks.shape[1:]
+    fg = np.zeros((n, cfg.n_fg, 5), np.float32)
+    env = np.zeros((n, cfg.n_env, 8), np.float32)
+    box = np.zeros((n, cfg.box_dim), np.float32)
+    boxes = np.asarray(boxes, dtype=np.int64)
+    classes = np.asarray(classes)
+    rng = np.random.default_rng() if rng is None else rng
+    for i in range(n):
+        x0, y0, x1, y1 = boxes[i].tolist()
+        if x1 <= x0 or y1 <= y0:
+            continue
+        gy, gx = int(cfg.grow * (y1 - y0)), int(cfg.grow * (x1 - x0))
+        cy0, cy1, cx0, cx1 = max(y0 - gy, 0), min(y1 + gy, H_), max(x0 - gx, 0), min(x1 + gx, W_)
+        crop = masks[i, cy0:cy1, cx0:cx1]
+        ys, xs = np.nonzero(crop)
+        if not len(ys):
+            continue
+        ys, xs = ys + cy0, xs + cx0
+        cy, cx = ys.mean(), xs.mean()
+        fi = rng.integers(0, len(ys), cfg.n_fg) if fg_idx is None else np.asarray(fg_idx[i])
+        py, px = ys[fi], xs[fi]
+        fg[i, :, :3] = image[py, px].astype(np.float32) / np.float32(255.0)
+        fg[i, :, 3] = ((py - cy) / cfg.offset_scale).astype(np.float32)
+        fg[i, :, 4] = ((px - cx) / cfg.offset_scale).astype(np.float32)
+        ey, ex = np.nonzero(~crop)
+        if len(ey):
+            ei = rng.integers(0, len(ey), cfg.n_env) if env_idx is None else np.asarray(env_idx[i])
+            qy, qx = ey[ei] + cy0, ex[ei] + cx0
+            env[i, :, :3] = image[qy, qx].astype(np.float32) / np.float32(255.0)
+            env[i, :, 3] = ((qy - cy) / cfg.offset_scale).astype(np.float32)
+            env[i, :, 4] = ((qx - cx) / cfg.offset_scale).astype(np.float32)
+            meet = np.flatnonzero((boxes[:, 0] < cx1) & (boxes[:, 1] < cy1) & (boxes[:, 2] > cx0)
+                                  & (boxes[:, 3] > cy0) & (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1]))
+            lab = np.zeros(cfg.n_env, np.int64)
+            for j in meet.tolist():
+                if j == i:
+                    continue
+                same = classes[j] == classes[i]
+                pr = 3 if same else (0 if not cfg.class_aware else (1 if classes[j] == IGNORE else 2))
+                if pr:
+                    np.maximum(lab, masks[j, qy, qx] * pr, out=lab)
+            env[i, :, 5:] = _CODES[lab]
+        box[i] = box_code_ref((x0, y0, x1, y1), (H_, W_), cfg)
+    return fg, env, box
+
+
+def check_kernel_reference(img, masks, classes, cfg) -> None:
+    """numpy_with_boxes == point_clouds_ref for the same ranks (else the kernel ratio is void)."""
+    ref_fg, ref_env, ref_box = point_clouds_ref(img, masks, classes, cfg, rng=np.random.default_rng(1))
+    # the reference draws ranks per object, fg then env: replay them with the same generator
+    rng = np.random.default_rng(1)
+    fgi, eni = [], []
+    boxes = mk.rle_boxes(mk.encode(masks)).astype(np.int64)
+    for i, m in enumerate(masks):
+        ys, xs = np.nonzero(m)
+        x0, y0, x1, y1 = boxes[i]
+        gy, gx = int(cfg.grow * (y1 - y0)), int(cfg.grow * (x1 - x0))
+        crop = m[max(y0 - gy, 0):min(y1 + gy, m.shape[0]), max(x0 - gx, 0):min(x1 + gx, m.shape[1])]
+        fgi.append(rng.integers(0, len(ys), cfg.n_fg))
+        eni.append(rng.integers(0, max(int((~crop).sum()), 1), cfg.n_env))
+    fg, env, box = numpy_with_boxes(img, masks, classes, boxes, cfg, fg_idx=fgi, env_idx=eni)
+    for a, b, what in ((fg, ref_fg, "fg"), (env, ref_env, "env"), (box, ref_box, "box")):
+        if not np.array_equal(a, b):
+            raise AssertionError(f"numpy_with_boxes differs from point_clouds_ref ({what})")
+
+
+def compare(img, masks, classes, cfg: PointCloudConfig, repeats: int, dev=torch.device("cpu")):
+    """Interleaved timings of every variant on one frame -> harness Timings."""
     rles = mk.encode(masks)
+    boxes_np = mk.rle_boxes(rles).astype(np.int64)
     it, mt, ct = (torch.from_numpy(a).to(dev) for a in (img, masks, classes))
-    sync = torch.cuda.synchronize if dev.type == "cuda" else None
+    boxes_t = torch.from_numpy(boxes_np).to(dev)
     g = torch.Generator(device=dev).manual_seed(0)
     rng = np.random.default_rng(0)
 
@@ -85,20 +162,31 @@ def compare(img, masks, classes, cfg: PointCloudConfig, repeats: int, dev=torch.
 
     size = masks.shape[1:]
     runs = {
-        "torch (boxes from masks)": lambda: build_point_clouds(it, mt, ct, cfg, g),
-        "torch (boxes from RLEs)": lambda: build_point_clouds(it, mt, ct, cfg, g, boxes=rle_boxes()),
-        "torch (RLEs only)": lambda: build_point_clouds(it, RLEMasks(rles, size, dev), ct, cfg, g, boxes=rle_boxes()),
+        "torch, given boxes": lambda: build_point_clouds(it, mt, ct, cfg, g, boxes=boxes_t),
+        "torch, boxes from RLEs": lambda: build_point_clouds(it, mt, ct, cfg, g, boxes=rle_boxes()),
+        "torch, boxes from masks": lambda: build_point_clouds(it, mt, ct, cfg, g),
+        "torch, RLEs only": lambda: build_point_clouds(it, RLEMasks(rles, size, dev), ct, cfg, g, boxes=rle_boxes()),
     }
     if dev.type == "cpu":
-        runs = {"numpy reference (per object)": lambda: point_clouds_ref(img, masks, classes, cfg, rng=rng), **runs}
-    for f in runs.values():  # warm-up
-        f()
-        f()
-    times = {k: [] for k in runs}
-    for _ in range(repeats):
-        for k, f in runs.items():
-            times[k].append(timed(f, sync))
-    return {k: float(np.median(v)) * 1e3 for k, v in times.items()}, {k: float(np.min(v)) * 1e3 for k, v in times.items()}
+        runs = {"numpy, given boxes": lambda: numpy_with_boxes(img, masks, classes, boxes_np, cfg, rng=rng),
+                "numpy, whole frames": lambda: point_clouds_ref(img, masks, classes, cfg, rng=rng), **runs}
+    return H.interleaved(runs, repeats=repeats, warmup=2, device=dev)
+
+
+def case_row(n, cfg, masks, t) -> dict:
+    s = t.summary()
+
+    def pair(num, den):
+        return {"numpy_ms": s[num]["wall_ms"], "torch_ms": s[den]["wall_ms"],
+                "ratio_min": t.ratio(num, den, "min"), "ratio_median": t.ratio(num, den, "median")}
+
+    return {"objects": n, "points": [cfg.n_fg, cfg.n_env], "mask_pixels": int(masks.sum()),
+            "kernel": pair("numpy, given boxes", "torch, given boxes"),
+            "system": pair("numpy, whole frames", "torch, boxes from RLEs"),
+            "masks_only": pair("numpy, whole frames", "torch, boxes from masks"),
+            "torch_boxes_from_masks_ms": s["torch, boxes from masks"]["wall_ms"],
+            "torch_rles_only_ms": s["torch, RLEs only"]["wall_ms"],
+            "load": [t.load_before, t.load_after], "timings_ms": s}
 
 
 def frames_case(root, seq, n_frames, cfg, repeats) -> dict:
@@ -158,83 +246,73 @@ def main() -> None:
     ap.add_argument("--data", default=None, help="also time GT frames of this KITTI MOTS root (RLE-only detections)")
     ap.add_argument("--seq", default="0000")
     ap.add_argument("--frames", type=int, default=10)
+    ap.add_argument("--no-network", action="store_true", help="skip the embedding network's forward time")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    run = H.record(args, seed=0)
     paper, small = PointCloudConfig(), cpu_points()
     big = scene(args.objects)
     cases = [(args.objects, paper, big), (args.objects, small, big), (args.small_objects, small, scene(args.small_objects, 1))]
-    load0 = os.getloadavg()[0]
-    rows = []
-    for n, cfg, (img, masks, classes) in cases:
-        med, low = compare(img, masks, classes, cfg, args.repeats)
-        ref = med["numpy reference (per object)"]
-        rows.append({"objects": n, "points": [cfg.n_fg, cfg.n_env], "mask_pixels": int(masks.sum()), "median_ms": med,
-                     "min_ms": low, "speedup_rle_boxes_of_minima": low["numpy reference (per object)"] / low["torch (boxes from RLEs)"],
-                     "speedup_boxes_from_masks": ref / med["torch (boxes from masks)"],
-                     "speedup_boxes_from_rles": ref / med["torch (boxes from RLEs)"]})
+    for _, cfg, (img, masks, classes) in cases:
+        check_kernel_reference(img, masks, classes, cfg)
+    rows = [case_row(n, cfg, masks, compare(img, masks, classes, cfg, args.repeats)) for n, cfg, (img, masks, classes) in cases]
     frames = frames_case(args.data, args.seq, args.frames, small, args.repeats) if args.data else None
-    load1 = os.getloadavg()[0]
 
     gpu = []  # the GPU figure when there is one
     if torch.cuda.is_available():
         for n, cfg, (img, masks, classes) in cases:
-            gpu.append({"objects": n, "points": [cfg.n_fg, cfg.n_env],
-                        "median_ms": compare(img, masks, classes, cfg, args.repeats, torch.device("cuda"))[0]})
+            t = compare(img, masks, classes, cfg, args.repeats, torch.device("cuda"))
+            gpu.append({"objects": n, "points": [cfg.n_fg, cfg.n_env], "device": torch.cuda.get_device_name(0),
+                        "timings_ms": t.summary()})
 
-    # embedding network forward for the --objects objects (one per-class model; eval mode)
-    img, masks, classes = big
-    it, mt, ct = (torch.from_numpy(a) for a in (img, masks, classes))
-    net_rows = []
-    model = build_model(EmbedderConfig(mode="per_class")).eval()
-    g = torch.Generator().manual_seed(0)
-    for label, pcfg in ((f"paper {paper.n_fg}+{paper.n_env}", paper), (f"CPU default {small.n_fg}+{small.n_env}", small)):
-        pc = build_point_clouds(it, mt, ct, pcfg, g)
-        with torch.no_grad():
-            model(pc.fg, pc.env, pc.box, ct)
-            ts = [timed(lambda: model(pc.fg, pc.env, pc.box, ct)) for _ in range(max(3, args.repeats // 5))]
-        net_rows.append((label, float(np.median(ts)) * 1e3))
+    net_rows = {}
+    if not args.no_network:  # embedding network forward for the --objects objects (per-class model, eval mode)
+        img, masks, classes = big
+        it, mt, ct = (torch.from_numpy(a) for a in (img, masks, classes))
+        model = build_model(EmbedderConfig(mode="per_class")).eval()
+        g = torch.Generator().manual_seed(0)
+        for label, pcfg in ((f"paper {paper.n_fg}+{paper.n_env}", paper), (f"CPU default {small.n_fg}+{small.n_env}", small)):
+            pc = build_point_clouds(it, mt, ct, pcfg, g)
+            with torch.no_grad():
+                t = H.measure(lambda: model(pc.fg, pc.env, pc.box, ct), repeats=max(3, args.repeats // 5))
+            net_rows[label] = t.summary()["run"]["wall_ms"]
 
-    print(f"1242x375 frames, torch threads {args.threads}, {platform.processor() or platform.machine()}, "
-          f"load average {load0:.2f} -> {load1:.2f}")
-    hdr = (f"| objects | points | mask px | numpy ref ms | torch, boxes from masks ms | torch, boxes from RLEs ms "
-           f"| speedup (masks) | speedup (RLE boxes) | torch, RLEs only ms |")
-    print(hdr)
-    print("|" + "---|" * 9)
-    for r in rows:
-        m = r["median_ms"]
-        print(f"| {r['objects']} | {r['points'][0]}+{r['points'][1]} | {r['mask_pixels']} "
-              f"| {m['numpy reference (per object)']:.2f} | {m['torch (boxes from masks)']:.2f} "
-              f"| {m['torch (boxes from RLEs)']:.2f} | {r['speedup_boxes_from_masks']:.1f}x "
-              f"| {r['speedup_boxes_from_rles']:.1f}x | {m['torch (RLEs only)']:.2f} |")
-    if gpu:
-        for r in gpu:
-            print(f"cuda {r['objects']} objects {r['points'][0]}+{r['points'][1]}: "
-                  + ", ".join(f"{k} {v:.2f} ms" for k, v in r["median_ms"].items()))
-    else:
+    m = run["machine"]
+    print(f"1242x375 frames, torch threads {args.threads}, {m['cpu_model']}, {m['cpus']} CPUs, "
+          f"load average {m['load_average']} at the start")
+    hdr = ["objects", "points", "mask px", "numpy, boxes ms", "torch, boxes ms", "kernel ratio",
+           "numpy, whole frames ms", "torch, RLE boxes ms", "system ratio", "torch, boxes from masks ms",
+           "torch, RLEs only ms"]
+    print("minima over interleaved rounds (ratios: of the minima; of the medians in brackets)")
+    print(H.table(hdr, [[r["objects"], f"{r['points'][0]}+{r['points'][1]}", r["mask_pixels"],
+                         r["kernel"]["numpy_ms"]["min"], r["kernel"]["torch_ms"]["min"],
+                         f"{r['kernel']['ratio_min']:.1f}x ({r['kernel']['ratio_median']:.1f}x)",
+                         r["system"]["numpy_ms"]["min"], r["system"]["torch_ms"]["min"],
+                         f"{r['system']['ratio_min']:.1f}x ({r['system']['ratio_median']:.1f}x)",
+                         r["torch_boxes_from_masks_ms"]["min"], r["torch_rles_only_ms"]["min"]] for r in rows]))
+    for r in gpu:
+        print(f"cuda {r['objects']} objects {r['points'][0]}+{r['points'][1]}: "
+              + ", ".join(f"{k} {v['wall_ms']['min']:.2f} ms" for k, v in r["timings_ms"].items()))
+    if not gpu:
         print("GPU: not measured (no CUDA device)")
     if frames:
-        m = frames["mean_of_median_ms"]
-        ref, rb, ro, dec = (m[k] for k in ("numpy reference (per object)", "torch (boxes from RLEs)",
-                                           "torch (RLEs only)", "decode"))
+        fm = frames["mean_of_median_ms"]
+        ref, rb, ro, dec = (fm[k] for k in ("numpy reference (per object)", "torch (boxes from RLEs)",
+                                            "torch (RLEs only)", "decode"))
         print(f"GT frames {frames['data']}/{frames['sequence']}: {frames['frames']} frames, "
               f"{frames['objects_mean']:.1f} objects, {frames['points'][0]}+{frames['points'][1]} points, mean of "
               f"per-frame medians: numpy reference {ref:.2f} ms (+ RLE decode {dec:.2f} ms); torch on the "
               f"bitmaps {rb:.2f} ms ({ref / rb:.1f}x); torch on the RLEs, no decode, {ro:.2f} ms "
               f"({(ref + dec) / ro:.1f}x against reference + decode)")
-    print(f"embedding network, {args.objects} objects (median ms): "
-          + ", ".join(f"{k} {v:.1f}" for k, v in net_rows))
+    if net_rows:
+        print(f"embedding network, {args.objects} objects (min ms): "
+              + ", ".join(f"{k} {v['min']:.1f}" for k, v in net_rows.items()))
     head = rows[0]
-    out = {"rows": rows, "gt_frames": frames, "gpu": gpu, "network_ms": dict(net_rows), "threads": args.threads,
-           "load_average": [load0, load1], "speedup": head["speedup_boxes_from_rles"],
-           "speedup_boxes_from_masks": head["speedup_boxes_from_masks"], "torch": torch.__version__,
-           "platform": platform.platform()}
-    p = Path(args.json)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(out, indent=2))
-    print(f"ratio of the minima (less sensitive to a shared CPU): " + ", ".join(
-        f"{r['objects']} obj {r['points'][0]}+{r['points'][1]} {r['speedup_rle_boxes_of_minima']:.1f}x" for r in rows))
-    print(f"speedup with the boxes from the masks: {head['speedup_boxes_from_masks']:.1f}x")
-    print(f"speedup: {head['speedup_boxes_from_rles']:.1f}x")
+    p = H.write_result(Path(args.json).stem, rows, run, out_dir=Path(args.json).parent,
+                       extra={"kernel_ratio": head["kernel"]["ratio_min"], "system_ratio": head["system"]["ratio_min"],
+                              "gt_frames": frames, "gpu": gpu, "network_ms": net_rows, "threads": args.threads})
+    print(f"wrote {p}")
+    print(f"kernel ratio: {head['kernel']['ratio_min']:.1f}x, system ratio: {head['system']['ratio_min']:.1f}x")
 
 
 if __name__ == "__main__":
