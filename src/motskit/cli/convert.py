@@ -1,5 +1,8 @@
-"""`motskit convert --from {mmdet,solo,adelaidet} IN.pth --out OUT`: published SOLOv2
-checkpoint -> motskit checkpoint (strict key mapping; see motskit.models.solov2.convert)."""
+"""`motskit convert --from {mmdet,solo,adelaidet,pointtrack} IN --out OUT`: a published
+checkpoint -> motskit checkpoint (strict key mapping). SOLOv2 layouts: see
+motskit.models.solov2.convert; pointtrack (PointTrack's `best_seed_model.pthCar` Spatial
+Embeddings segmenter or `PointTrack.pthCar` embedder, told apart by their keys): see
+motskit.models.pointtrack.convert."""
 
 from __future__ import annotations
 
@@ -18,7 +21,32 @@ def _parse_set(items: list[str]) -> dict:
     return out
 
 
+def _run_pointtrack(args) -> int:
+    from motskit.config import from_dict, to_dict
+    from motskit.models.pointtrack.convert import convert_pointtrack_file
+    from motskit.models.spatial_embeddings.config import SEConfig
+
+    overrides = _parse_set(args.set)
+    if overrides:
+        base = to_dict(SEConfig())
+        base.update(overrides)
+        overrides = {k: getattr(from_dict(SEConfig, base, "--set"), k) for k in overrides}
+    info = convert_pointtrack_file(args.input, args.out, overrides)
+    c = info["config"]
+    if info["kind"] == "spatial_embeddings":
+        print(f"converted {args.input} (PointTrack Spatial Embeddings segmenter) -> {args.out}: classes "
+              f"{list(c.classes)}, n_sigma {c.n_sigma}, input padded to {c.pad_to}, threshold {c.threshold}, "
+              f"min_pixel {c.min_pixel}, {info['parameters'] / 1e6:.2f}M parameters; use it as --segmenter")
+    else:
+        print(f"converted {args.input} (PointTrack embedder) -> {args.out}: classes {list(c.classes)}, "
+              f"{c.net.emb_dim}-d embeddings, PointTrack-exact point clouds ({c.points.n_fg} + {c.points.n_env} "
+              f"points), {info['parameters'] / 1e6:.2f}M parameters; use it as --embedder")
+    return 0
+
+
 def run(args) -> int:
+    if args.source == "pointtrack":
+        return _run_pointtrack(args)
     from motskit.config import from_dict, to_dict
     from motskit.models.solov2.config import SOLOv2Config
     from motskit.models.solov2.convert import convert_file
@@ -38,14 +66,16 @@ def run(args) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("convert", help="convert a published SOLOv2 checkpoint to motskit's layout")
-    p.add_argument("--from", dest="source", required=True, choices=FORMATS,
+    p = sub.add_parser("convert", help="convert a published SOLOv2 / PointTrack checkpoint to motskit's layout")
+    p.add_argument("--from", dest="source", required=True, choices=(*FORMATS, "pointtrack"),
                    help="layout of the input: mmdet (mmdetection 2.x/3.x), solo (WXinlong/SOLO), "
-                        "adelaidet (AdelaiDet/detectron2)")
+                        "adelaidet (AdelaiDet/detectron2), pointtrack (PointTrack's best_seed_model.pthCar "
+                        "or PointTrack.pthCar; the kind is read from the keys)")
     p.add_argument("input", help="published checkpoint (.pth; .pkl with --trust)")
     p.add_argument("--out", required=True, help="motskit checkpoint to write")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a SOLOv2Config field, e.g. --set test_scale=[1333,800]")
+                   help="override a config field (SOLOv2Config, or SEConfig for a pointtrack SE file), "
+                        "e.g. --set test_scale=[1333,800]")
     p.add_argument("--trust", action="store_true",
                    help="allow a full unpickle (needed for mmdet 3.x files with training state)")
     p.set_defaults(func=run)

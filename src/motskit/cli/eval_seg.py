@@ -1,4 +1,5 @@
-"""`motskit eval-seg`: COCO mask AP / AP50 / AP75 of a SOLOv2 checkpoint on a KITTI MOTS
+"""`motskit eval-seg`: COCO mask AP / AP50 / AP75 of a segmenter checkpoint (SOLOv2 or
+Spatial Embeddings, read by motskit.models.load_segmenter) on a KITTI MOTS
 layout split (e.g. the val.seqmap of `motskit synth` output). The last line printed is
 `AP50: <value>` (0 to 1)."""
 
@@ -12,7 +13,7 @@ from pathlib import Path
 
 def register(sub) -> None:
     p = sub.add_parser("eval-seg", help="COCO mask AP of a segmenter checkpoint on a KITTI MOTS split")
-    p.add_argument("--weights", required=True, help="motskit SOLOv2 checkpoint (.pt)")
+    p.add_argument("--weights", required=True, help="motskit segmenter checkpoint (.pt): SOLOv2 or Spatial Embeddings")
     p.add_argument("--data", required=True, help="dataset root in the KITTI MOTS layout")
     p.add_argument("--split", default="val",
                    help="seqmap name in the root (<split>.seqmap, evaluate_mots.seqmap.<split>) "
@@ -21,7 +22,7 @@ def register(sub) -> None:
     p.add_argument("--batch-size", type=int, default=4)
     p.add_argument("--frame-stride", type=int, default=1, help="evaluate every n-th frame")
     p.add_argument("--test-size", default=None, metavar="LONGxSHORT",
-                   help="override the checkpoint's test_scale, e.g. 640x192")
+                   help="SOLOv2 only: override the checkpoint's test_scale, e.g. 640x192")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     p.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     p.set_defaults(func=run)
@@ -30,7 +31,8 @@ def register(sub) -> None:
 def run(args) -> int:
     import torch
 
-    from motskit.models.solov2.checkpoint import load_segmenter
+    from motskit.models import load_segmenter
+    from motskit.models.segmenter import read_kind
     from motskit.models.solov2.evaluate import evaluate_segmenter
 
     if args.threads:
@@ -42,10 +44,13 @@ def run(args) -> int:
         except ValueError:
             raise ValueError(f"--test-size must be LONGxSHORT, got {args.test_size!r}") from None
         overrides = {"test_scale": [a, b]}
+        if read_kind(args.weights) != "solov2":
+            raise ValueError("--test-size applies to SOLOv2 checkpoints only")
     model = load_segmenter(args.weights, device=args.device, config_overrides=overrides)
     res = evaluate_segmenter(model, args.data, None if args.split == "all" else args.split, args.device,
                              args.batch_size, args.frame_stride, progress=True)
     res["weights"] = str(args.weights)
+    res["segmenter"] = model.kind
     res["data"] = str(args.data)
     res["split"] = args.split
     if args.json:

@@ -28,6 +28,15 @@ CATEGORY_CODES: tuple[tuple[float, float, float], ...] = (
     (0.00000, -1.40000, 1.60000),
 )
 
+# PointTrack's config.py:category_embedding exactly as it holds them (float32 values), used
+# by the "pointtrack" point cloud layout (converted PointTrack weights were trained on them).
+POINTTRACK_CATEGORY_CODES: tuple[tuple[float, float, float], ...] = (
+    (0.9479751586914062, 0.4561353325843811, 0.16707628965377808),
+    (0.1, -0.1, 0.1),
+    (0.5455077290534973, -0.6193588972091675, -2.629554510116577),
+    (-0.1, 0.1, -0.1),
+)
+
 # PointTrack's fixed box normaliser (x by 1242, y by 375), used when box_norm == "kitti".
 KITTI_SIZE = (375, 1242)  # (h, w)
 
@@ -44,8 +53,15 @@ class PointCloudConfig:
     box_norm: str = "image"  # "image": divide the box by the sequence's size; "kitti": by 1242x375
     box_freqs: int = 8  # sin/cos frequencies per box value (4 * 8 * 2 = 64)
     shift_sigma: float = 0.001  # Gaussian jitter on offsets in training (0: off)
+    # "motskit": the batched builder above (pointcloud.build_point_clouds); "pointtrack":
+    # PointTrack's exact inputs (pointcloud_exact: crop end clipped to H-1 / W-1, centre of
+    # the mask inside the crop, its category codes, inclusive box / 1242x375; class_aware,
+    # box_norm are then not used). Set by `motskit convert --from pointtrack`.
+    layout: str = "motskit"
 
     def __post_init__(self):
+        if self.layout not in ("motskit", "pointtrack"):
+            raise ValueError(f"layout must be 'motskit' or 'pointtrack', got {self.layout!r}")
         if self.n_fg < 1 or self.n_env < 1:
             raise ValueError(f"n_fg and n_env must be >= 1, got {self.n_fg}, {self.n_env}")
         if self.box_norm not in ("image", "kitti"):

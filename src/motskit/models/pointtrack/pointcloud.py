@@ -252,6 +252,12 @@ def build_point_clouds(
     (what the network's 1-d convolutions read); fg_pix / env_pix as views of one (K, ~n)
     tensor; fg_idx / env_idx, when not injected, as broadcast -1s.
     """
+    if cfg.layout == "pointtrack":
+        if fg_pix is not None or env_pix is not None:
+            raise ValueError("the pointtrack layout takes injected ranks (fg_idx / env_idx), not pixel positions")
+        from motskit.models.pointtrack.pointcloud_exact import pointtrack_point_clouds
+
+        return pointtrack_point_clouds(image, masks, classes, cfg, generator, select, fg_idx, env_idx)
     dev = masks.device
     if len(masks.shape) != 3 or tuple(image.shape[:2]) != tuple(masks.shape[1:]) or image.dim() != 3 or image.shape[2] != 3:
         raise ValueError(f"image {tuple(image.shape)} and masks {tuple(masks.shape)} must be (H, W, 3) and (M, H, W)")

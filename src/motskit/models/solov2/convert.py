@@ -194,12 +194,23 @@ def convert_state(state: dict[str, torch.Tensor], fmt: str, overrides: dict | No
     mapped, extras = map_keys(state, fmt, where)
     cfg = infer_config(mapped, fmt, extras, overrides, where)
     model = SOLOv2(cfg)
+    load_strict(model, mapped, f"{where} ({fmt})")
+    return model.eval()
+
+
+def load_strict(model: torch.nn.Module, mapped: dict[str, torch.Tensor], where: str,
+                origin: dict[str, str] | None = None, problems: list[str] | None = None) -> None:
+    """Fill `model` from the renamed tensors `mapped`, strictly: every model tensor filled
+    (BatchNorm's num_batches_tracked optional), no tensor left over, equal shapes; else a
+    ValueError naming the offending keys (by their source names when `origin` maps them).
+    problems: earlier findings of the caller (e.g. unknown source keys) to report with them."""
+    name = (lambda k: origin.get(k, k)) if origin else (lambda k: k)  # noqa: E731
     target = model.state_dict()
     missing = [k for k in target if k not in mapped and not k.endswith(_OPTIONAL)]
-    extra = [k for k in mapped if k not in target]
-    bad = [f"{k}: checkpoint {tuple(mapped[k].shape)} vs model {tuple(target[k].shape)}"
+    extra = [name(k) for k in mapped if k not in target]
+    bad = [f"{name(k)}: checkpoint {tuple(mapped[k].shape)} vs model {tuple(target[k].shape)}"
            for k in mapped if k in target and mapped[k].shape != target[k].shape]
-    problems = []
+    problems = list(problems or [])
     if missing:
         problems.append(f"{len(missing)} motskit tensor(s) not filled: {missing[:10]}")
     if extra:
@@ -207,11 +218,10 @@ def convert_state(state: dict[str, torch.Tensor], fmt: str, overrides: dict | No
     if bad:
         problems.append(f"{len(bad)} shape mismatch(es): {bad[:10]}")
     if problems:
-        raise ValueError(f"{where} ({fmt}): " + "; ".join(problems))
+        raise ValueError(f"{where}: " + "; ".join(problems))
     full = dict(target)
     full.update({k: v.to(target[k].dtype) for k, v in mapped.items()})
     model.load_state_dict(full, strict=True)
-    return model.eval()
 
 
 def load_published(path, trust: bool = False):

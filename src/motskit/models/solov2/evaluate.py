@@ -94,7 +94,8 @@ def coco_mask_ap(gts: list[Detections], preds: list[Detections], class_ids=(CAR,
 
 
 def predict_split(model, dataset, device="cpu", batch_size: int = 4, progress: bool = False):
-    """Run `model.predict` over the frames of a KittiMOTSSegDataset (no transform); returns
+    """Run `model.predict` (a SOLOv2 module or any `motskit.models.load_segmenter` segmenter,
+    on its own device) over the frames of a KittiMOTSSegDataset (no transform); returns
     (ground truth Detections incl. ignore regions, predicted Detections) per frame."""
     import torch
 
@@ -120,7 +121,7 @@ def predict_split(model, dataset, device="cpu", batch_size: int = 4, progress: b
                     g = Detections.empty(h, w)
                 gts.append(g)
                 imgs.append(img)
-            preds.extend(model.predict(imgs, device=device, disjoint=False))
+            preds.extend(model.predict(imgs, min_score=0.0, disjoint=False))  # any motskit segmenter
     return gts, preds
 
 
