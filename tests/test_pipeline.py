@@ -12,8 +12,9 @@ from motskit.data import kitti_mots as km
 from motskit.data.classes import IGNORE
 from motskit.data.synth import SynthConfig, generate
 from motskit.eval import evaluate, load_for_eval
-from motskit.pipeline import MOTSPipeline, track_one
-from motskit.sources import iter_frames
+from motskit.app.sources import iter_frames
+from motskit.app.track import track_one
+from motskit.pipeline import MOTSPipeline
 from motskit.tracking import Tracker, load_tracker_config
 
 

@@ -43,6 +43,6 @@ def write_run_record(out_dir, config: dict | None = None, seed: int | None = Non
     }
     if extra:
         rec.update(extra)
-    p = out_dir / name
-    p.write_text(json.dumps(rec, indent=2, default=str))
-    return p
+    from motskit.fileio import atomic_write_text
+
+    return atomic_write_text(out_dir / name, json.dumps(rec, indent=2, default=str))

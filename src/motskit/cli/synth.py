@@ -23,19 +23,22 @@ def register(sub) -> None:
     )
     p.add_argument("--out", required=True, help="output folder (must not exist or be empty unless --overwrite)")
     p.add_argument("--config", help="YAML with SynthConfig fields; the options below override it")
-    p.add_argument("--sequences", type=int)
-    p.add_argument("--frames", type=int)
+    p.add_argument("--sequences", type=int, help="number of sequences (default 4)")
+    p.add_argument("--frames", type=int, help="frames per sequence (default 40)")
     p.add_argument("--size", help="WxH, default 1242x375")
-    p.add_argument("--seed", type=int)
+    p.add_argument("--seed", type=int, help="generator seed (default 0): same seed, same data")
     p.add_argument("--density", type=float, help="traffic density factor (1.0 default)")
     p.add_argument("--scenario", choices=SCENARIOS,
                    help="default | crossing (look-alike pairs that pass or swap) | mixed (val = crossing)")
     p.add_argument("--backgrounds", help="folder of real frames to use as backgrounds")
     p.add_argument("--ego-prob", type=float, dest="ego_prob",
                    help="probability that a sequence is driven (moving camera); default 0")
-    p.add_argument("--val-fraction", type=float, dest="val_fraction")
+    p.add_argument("--val-fraction", type=float, dest="val_fraction",
+                   help="fraction of the sequences written to val.seqmap (held out)")
     p.add_argument("--workers", type=int, default=1, help="sequences rendered in parallel (output unchanged)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output folder, only if motskit synth wrote it (it holds the "
+                        ".motskit-synth marker)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

@@ -9,7 +9,6 @@ Layout (root = the folder that holds these):
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -244,10 +243,9 @@ def write_txt(path, frames: dict[int, Detections], with_scores: bool = False) ->
         else:
             det = det.disjoint()
         lines.extend(format_lines(t, det, with_scores))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("".join(s + "\n" for s in lines), encoding="ascii")
-    os.replace(tmp, path)
+    from motskit.fileio import atomic_write_text
+
+    atomic_write_text(path, "".join(s + "\n" for s in lines), encoding="ascii")
 
 
 def read_png(path) -> np.ndarray:

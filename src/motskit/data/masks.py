@@ -136,3 +136,42 @@ def overlapping_pair(rles: list[dict], boxes: np.ndarray | None = None) -> tuple
         return None
     i, j = np.unravel_index(np.argmax(o), o.shape)
     return tuple(sorted((int(idx[i]), int(idx[j]))))
+
+
+def rle_centres(rles: list[dict]) -> np.ndarray:
+    """Centres of mass (x, y) of RLE masks without decoding them (what mask_centres gives
+    for the decoded masks), (N, 2) float32; NaN for empty. Runs are column-major (pixel
+    index i = x * h + y); the sums of x and y over a run [a, b) come in closed form."""
+    from motskit.data.rle_check import rle_runs
+
+    n = len(rles)
+    if n == 0:
+        return np.zeros((0, 2), dtype=np.float32)
+    h = int(rles[0]["size"][0])
+    counts = [r["counts"].decode("ascii") if isinstance(r["counts"], bytes) else r["counts"] for r in rles]
+    runs, owner = rle_runs(counts)
+    runs = runs.astype(np.float64)
+    # start of every run within its own string (cumsum restarted per string)
+    ends = np.cumsum(runs)
+    first = np.r_[True, owner[1:] != owner[:-1]]
+    base = np.maximum.accumulate(np.where(first, ends - runs, 0.0))
+    start = ends - runs - base
+    stop = start + runs
+    # runs alternate background / foreground, starting with background, per string
+    k = np.arange(len(runs)) - np.maximum.accumulate(np.where(first, np.arange(len(runs)), 0))
+    fg = (k % 2) == 1
+
+    def sx(m):  # sum of floor(i / h) for i < m
+        q, r = np.floor_divide(m, h), np.mod(m, h)
+        return h * q * (q - 1) / 2 + r * q
+
+    def sy(m):  # sum of i mod h for i < m
+        q, r = np.floor_divide(m, h), np.mod(m, h)
+        return q * h * (h - 1) / 2 + r * (r - 1) / 2
+
+    a, b, o = start[fg], stop[fg], owner[fg]
+    area = np.bincount(o, weights=b - a, minlength=n)
+    xs = np.bincount(o, weights=sx(b) - sx(a), minlength=n)
+    ys = np.bincount(o, weights=sy(b) - sy(a), minlength=n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.stack([xs / area, ys / area], axis=1).astype(np.float32)

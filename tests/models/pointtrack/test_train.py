@@ -21,7 +21,14 @@ from motskit.data.kitti_mots import KittiMOTSLayout
 from motskit.models.pointtrack import load_embedder
 from motskit.models.pointtrack.config import TrainConfig
 from motskit.models.pointtrack.embedder import read_checkpoint
-from motskit.models.pointtrack.train import load_train_config, split_sequences, train
+from motskit.app.validation import track_and_evaluate
+from motskit.models.pointtrack.train import load_train_config, split_sequences
+from motskit.models.pointtrack.train import train as _train
+
+
+def train(*a, **kw):
+    """The training loop with the application's validation by tracking (as `motskit train embed`)."""
+    return _train(*a, validate=track_and_evaluate, **kw)
 
 TINY = {"embedder": {"mode": "conditioned", "points": {"n_fg": 8, "n_env": 4}},
         "tracks_per_batch": 2, "steps_per_epoch": 2, "epochs": 2, "threads": 1, "min_area": 4}

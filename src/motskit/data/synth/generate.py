@@ -142,6 +142,20 @@ def _write_sequence_job(args):
     return name, _write_sequence(root, cfg, index, name)
 
 
+SYNTH_MARKER = ".motskit-synth"
+
+
+def is_synth_output(folder: Path) -> bool:
+    """The folder holds motskit synth output: the marker file, or (data written before the
+    marker existed) a run.json of kind 'motskit synth'."""
+    if (folder / SYNTH_MARKER).is_file():
+        return True
+    try:
+        return json.loads((folder / "run.json").read_text()).get("kind") == "motskit synth"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def generate(out_dir, config: SynthConfig, progress: bool = True, overwrite: bool = False,
              workers: int = 1) -> list[str]:
     """Generate `config.sequences` sequences into `out_dir` (KITTI MOTS layout, see the
@@ -151,9 +165,14 @@ def generate(out_dir, config: SynthConfig, progress: bool = True, overwrite: boo
     (the output does not depend on it: each sequence has its own generator)."""
     cfg = config
     out = Path(out_dir)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: exists and is not a folder (never replaced; choose another output)")
+    if out.exists() and any(out.iterdir()):
         if not overwrite:
             raise ValueError(f"{out}: output folder exists and is not empty (use overwrite)")
+        if not is_synth_output(out):
+            raise ValueError(f"{out}: overwrite refused: the folder was not written by motskit synth (no "
+                             f"{SYNTH_MARKER} marker); remove it yourself or choose another output")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     if tmp.exists():
@@ -196,10 +215,8 @@ def generate(out_dir, config: SynthConfig, progress: bool = True, overwrite: boo
     finally:
         if pbar is not None:
             pbar.close()
+    (tmp / SYNTH_MARKER).write_text("written by motskit synth; `motskit synth --overwrite` may replace this folder\n")
     if out.exists():
-        if out.is_dir():
-            shutil.rmtree(out)
-        else:
-            out.unlink()
+        shutil.rmtree(out)  # empty, or checked above to be motskit synth output
     os.replace(tmp, out)
     return names

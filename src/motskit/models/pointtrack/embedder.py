@@ -12,7 +12,6 @@ EmbedderConfig, the class list and the motskit version (see `save_checkpoint`).
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -125,20 +124,21 @@ def save_checkpoint(path, model: EmbeddingModel, cfg: EmbedderConfig, extra: dic
     }
     if extra:
         ckpt.update(extra)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(ckpt, tmp)
-    os.replace(tmp, path)
+    from motskit.fileio import atomic_write
+
+    with atomic_write(path) as tmp:
+        torch.save(ckpt, tmp)
     return path
 
 
-def read_checkpoint(path) -> dict:
+def read_checkpoint(path, trust: bool = False) -> dict:
+    """Read a motskit PointTrack checkpoint. Only tensors and plain data are unpickled
+    (torch.load weights_only=True): a file that needs more is refused, since unpickling it
+    could run any code. trust=True allows a full unpickle (for files you trust), with a warning."""
+    from motskit.fileio import torch_load
+
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: embedder checkpoint not found")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # noqa: BLE001 - corrupt file, wrong format
-        raise ValueError(f"{path}: cannot read embedder checkpoint: {e}") from None
+    ckpt = torch_load(path, "embedder checkpoint", trust=trust)
     if not isinstance(ckpt, dict) or ckpt.get("format") != CKPT_FORMAT:
         raise ValueError(f"{path}: not a motskit PointTrack checkpoint (format {ckpt.get('format') if isinstance(ckpt, dict) else type(ckpt)})")
     return ckpt
@@ -148,11 +148,12 @@ def build_model(cfg: EmbedderConfig) -> EmbeddingModel:
     return EmbeddingModel(cfg, [class_id(c) for c in cfg.classes])
 
 
-def load_embedder(ckpt_path, device="cpu", points: PointCloudConfig | str | None = "auto", seed: int = 0) -> Embedder:
+def load_embedder(ckpt_path, device="cpu", points: PointCloudConfig | str | None = "auto", seed: int = 0,
+                  trust: bool = False) -> Embedder:
     """Checkpoint -> Embedder on `device`. points: 'auto' (CPU: the CPU default counts of
     config.cpu_points(), at most the trained counts; GPU: the trained counts), None (the
-    trained counts) or a PointCloudConfig."""
-    ckpt = read_checkpoint(ckpt_path)
+    trained counts) or a PointCloudConfig. trust: see `read_checkpoint`."""
+    ckpt = read_checkpoint(ckpt_path, trust=trust)
     cfg = cfgmod.from_dict(EmbedderConfig, ckpt["config"], f"{ckpt_path}: config")
     model = build_model(cfg)
     try:
@@ -163,7 +164,7 @@ def load_embedder(ckpt_path, device="cpu", points: PointCloudConfig | str | None
     if isinstance(points, str):
         if points != "auto":
             raise ValueError(f"points must be 'auto', None or a PointCloudConfig, got {points!r}")
-        if dev.type == "cpu" and cfg.points.layout != "pointtrack":  # exact PointTrack inputs keep 1000 + 500
+        if dev.type == "cpu":
             c = cpu_points()
             points = cfgmod.from_dict(PointCloudConfig, {**cfgmod.to_dict(cfg.points),
                                                          "n_fg": min(c.n_fg, cfg.points.n_fg),

@@ -90,63 +90,6 @@ def distance_stats(records, quantiles=QUANTILES) -> dict:
     return out
 
 
-def track_and_evaluate(layout: KittiMOTSLayout, sequences, embedder: Embedder | None, tracker: str = "default",
-                       max_frames: int = 0, class_names=("car", "pedestrian"), deadline: float | None = None,
-                       cache: dict | None = None) -> dict:
-    """Track the GT masks of `sequences` (ids stripped) with the tracker, with embeddings
-    from `embedder` (None: geometry only), and evaluate -> {'IDS', 'AssA', per class; with
-    an embedder also 'distances' (`distance_stats` of the GT ids)}.
-
-    deadline: a time.perf_counter() value; past it, raises OutOfTime between frames.
-    cache: a dict kept by the caller across calls (GT and images are read once)."""
-    from motskit.data.containers import Detections, Sequence
-    from motskit.eval import evaluate
-    from motskit.tracking import load_tracker_config
-    from motskit.tracking.associate_files import track_sequence
-
-    tcfg = load_tracker_config(tracker)
-    cache = {} if cache is None else cache
-    gts, results, records = {}, {}, []
-    for s in sequences:
-        if ("gt", s, max_frames) not in cache:
-            gt = layout.load_gt(s)
-            n = gt.num_frames if not max_frames else min(gt.num_frames, max_frames)
-            cache[("gt", s, max_frames)] = Sequence(gt.name, gt.height, gt.width,
-                                                    {t: d for t, d in gt.frames.items() if t < n}, n)
-        gt = cache[("gt", s, max_frames)]
-        n = gt.num_frames
-        inp = Sequence(gt.name, gt.height, gt.width,
-                       {t: Detections(d.height, d.width, d.classes, d.scores, np.full(len(d), -1), rles=d.get_rles())
-                        for t, d in gt.frames.items()}, n)
-        embed = None
-        if embedder is not None:
-            embedder.reset(0)
-            known = set(embedder.model.class_ids)
-
-            def embed(t, det, s=s, gt=gt):
-                if deadline is not None and time.perf_counter() > deadline:
-                    raise OutOfTime(f"validation stopped at the deadline ({s} frame {t})")
-                key = ("img", s, t)
-                img = cache[key] if key in cache else layout.read_image(s, t)
-                if cache.get("keep_images", True):
-                    cache[key] = img
-                e = embedder.embed(img, det)
-                g = gt.frames[t]
-                records.extend((s, t, int(i), int(c), v) for i, c, v in zip(g.ids, g.classes, e) if c in known)
-                return e
-
-        frames = track_sequence(inp, tcfg, embed)
-        results[s] = Sequence(gt.name, gt.height, gt.width, frames, n)
-        gts[s] = gt
-    rep = evaluate(gts, results, classes=class_names, validate=False)
-    out = {"IDS": int(sum(rep.combined[c]["IDS"] for c in rep.classes)), "AssA": float(rep.mean["AssA"])}
-    for c in rep.classes:
-        out[c] = {k: rep.combined[c][k] for k in ("IDS", "AssA", "HOTA", "sMOTSA")}
-    if embedder is not None:
-        out["distances"] = distance_stats(records)
-    return out
-
-
 def _dist_setup(device: str) -> tuple[int, int, torch.device]:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
@@ -160,8 +103,15 @@ def _dist_setup(device: str) -> tuple[int, int, torch.device]:
     return rank, world, dev
 
 
-def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = True, log=print) -> dict:
+def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = True, log=print,
+          validate=None) -> dict:
     """Train; returns {'best': value, 'epochs': n, 'out': path}.
+
+    validate: the per-epoch validation, a callable (layout, sequences, embedder or None,
+    tracker, max_frames, class_names, deadline=, cache=) -> {'IDS', 'AssA', ...} that
+    raises OutOfTime past the deadline; motskit.app.validation.track_and_evaluate tracks the
+    val sequences with motskit's tracker (what `motskit train embed` passes). Needed when
+    the config has validation sequences (this module does not depend on the tracker).
 
     cfg.max_minutes caps the wall clock of this call from its start (data loading and every
     validation included): the step loop stops when the time left no longer covers the
@@ -177,6 +127,9 @@ def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = Tr
     ecfg = cfg.embedder
     class_ids = [class_id(c) for c in ecfg.classes]
     train_seqs, val_seqs = split_sequences(root, cfg)
+    if val_seqs and validate is None:
+        raise ValueError(f"{root}: validation sequences {val_seqs} but no validate function; pass "
+                         "validate=motskit.app.validation.track_and_evaluate (or configure no val sequences)")
     data = TrackData(root, train_seqs, class_ids, cfg.min_area, cfg.min_track_len, ecfg.points.grow, cfg.frame_cache)
     ntracks = data.num_tracks()
     if not any(ntracks.values()):
@@ -218,7 +171,7 @@ def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = Tr
     val_cache = {"keep_images": bool(cfg.val_max_frames) and cfg.val_max_frames * len(val_seqs) <= 1000}
     if rank == 0 and val_seqs:  # geometry-only reference (once); its time sizes the first reserve
         t0 = time.perf_counter()
-        geometry = track_and_evaluate(layout, val_seqs, None, cfg.tracker, cfg.val_max_frames, ecfg.classes,
+        geometry = validate(layout, val_seqs, None, cfg.tracker, cfg.val_max_frames, ecfg.classes,
                                       cache=val_cache)
         reserve = 3.0 * (time.perf_counter() - t0)
         log(f"geometry-only validation: IDS {geometry['IDS']} ({time.perf_counter() - t0:.1f} s)")
@@ -277,7 +230,7 @@ def train(root, out, cfg: TrainConfig, resume: bool = False, progress: bool = Tr
             if val_seqs:
                 emb = Embedder(model, ecfg, dev)
                 try:
-                    val = track_and_evaluate(layout, val_seqs, emb, cfg.tracker, cfg.val_max_frames, ecfg.classes,
+                    val = validate(layout, val_seqs, emb, cfg.tracker, cfg.val_max_frames, ecfg.classes,
                                              deadline=deadline, cache=val_cache)
                     row.update(val_IDS=val["IDS"], val_AssA=round(val["AssA"], 6))
                 except OutOfTime as e:

@@ -3,12 +3,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import torch
 
 import motskit
+from motskit.fileio import atomic_write
 from motskit.config import from_dict, to_dict
 from motskit.models.solov2.config import SOLOv2Config
 from motskit.models.solov2.model import SOLOv2
@@ -26,19 +26,17 @@ def save_segmenter(model: SOLOv2, path, **extra) -> Path:
         "motskit_version": motskit.__version__,
         **extra,
     }
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(ckpt, tmp)
-    os.replace(tmp, path)
+    with atomic_write(path) as tmp:
+        torch.save(ckpt, tmp)
     return path
 
 
 def _read(path: Path) -> dict:
+    from motskit.fileio import torch_load
+
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such checkpoint")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - torch raises many types for bad files
-        raise ValueError(f"{path}: not a readable torch checkpoint ({e.__class__.__name__}: {e})") from None
+    ckpt = torch_load(path, "SOLOv2 checkpoint")  # weights_only: tensors and plain data only
     if not isinstance(ckpt, dict) or "model" not in ckpt or "config" not in ckpt:
         keys = sorted(ckpt)[:8] if isinstance(ckpt, dict) else type(ckpt).__name__
         raise ValueError(f"{path}: not a motskit SOLOv2 checkpoint (top-level keys {keys}); "

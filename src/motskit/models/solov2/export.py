@@ -9,7 +9,6 @@ stored in the model's metadata (`motskit_solov2_config`), so an .onnx file is se
 from __future__ import annotations
 
 import json
-import os
 import warnings
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from motskit.fileio import atomic_write
 from motskit.config import from_dict, to_dict
 from motskit.models.solov2.config import SOLOv2Config
 from motskit.models.solov2.model import SOLOv2, SOLOv2Output, keep_ratio_size, preprocess_images
@@ -58,19 +58,17 @@ def export_onnx(model: SOLOv2, path, height: int, width: int, opset: int = 17,
     model = model.eval()
     dummy = torch.zeros(1, 3, height, width, device=model.device)
     axes = {n: {0: "batch"} for n in ["images", *OUTPUT_NAMES]} if dynamic_batch else None
-    tmp = path.with_name(path.name + ".tmp")
-    with torch.no_grad(), warnings.catch_warnings():
+    with atomic_write(path) as tmp, torch.no_grad(), warnings.catch_warnings():
         # the TorchScript exporter (dynamo=False: no onnxscript dependency) warns it is legacy
         warnings.simplefilter("ignore", DeprecationWarning)
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
         torch.onnx.export(_Flat(model), (dummy,), str(tmp), dynamo=False, input_names=["images"],
                           output_names=OUTPUT_NAMES, opset_version=opset, dynamic_axes=axes,
                           do_constant_folding=True)
-    proto = onnx.load(str(tmp))
-    entry = proto.metadata_props.add()
-    entry.key, entry.value = META_KEY, json.dumps(to_dict(model.config))
-    onnx.save(proto, str(tmp))
-    os.replace(tmp, path)
+        proto = onnx.load(str(tmp))
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = META_KEY, json.dumps(to_dict(model.config))
+        onnx.save(proto, str(tmp))
     return path
 
 

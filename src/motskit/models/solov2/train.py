@@ -33,6 +33,7 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 
 import motskit
+from motskit.fileio import atomic_write
 from motskit.config import from_dict, to_dict
 from motskit.models.solov2.config import SOLOv2Config, preset
 from motskit.models.solov2.dataset import COCOSegDataset, KittiMOTSSegDataset, collate
@@ -223,9 +224,8 @@ def _dist_info():
 
 
 def _atomic_save(obj, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    with atomic_write(path) as tmp:
+        torch.save(obj, tmp)
 
 
 def inference_checkpoint(model: torch.nn.Module, mcfg: SOLOv2Config, state: dict | None = None) -> dict:
@@ -305,7 +305,9 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
     if resume:
         if not state_path.exists():
             raise FileNotFoundError(f"{state_path}: nothing to resume from")
-        st = torch.load(state_path, map_location="cpu", weights_only=False)
+        from motskit.fileio import torch_load
+
+        st = torch_load(state_path, "training state", allow_numpy=True)  # tensors + plain data only
         defaults = to_dict(TrainSegConfig())  # keys added since the state was written: their defaults
 
         def same(d):  # the length of the run may change on resume, nothing else
