@@ -164,7 +164,7 @@ def load_embedder(ckpt_path, device="cpu", points: PointCloudConfig | str | None
     if isinstance(points, str):
         if points != "auto":
             raise ValueError(f"points must be 'auto', None or a PointCloudConfig, got {points!r}")
-        if dev.type == "cpu":
+        if dev.type == "cpu" and cfg.points.layout != "pointtrack":  # exact PointTrack inputs keep 1000 + 500
             c = cpu_points()
             points = cfgmod.from_dict(PointCloudConfig, {**cfgmod.to_dict(cfg.points),
                                                          "n_fg": min(c.n_fg, cfg.points.n_fg),
