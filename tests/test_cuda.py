@@ -178,6 +178,29 @@ def test_embedder_cuda_matches_cpu(exact_fp32):
     np.testing.assert_allclose(gpu.embed(img, rle_only), x, atol=1e-5, rtol=0)
 
 
+def _half():
+    """The autocast dtype of the pipeline's reduced precision on DEV (fp16 on CUDA; bf16 for
+    the CPU self-check, where fp16 autocast is not the fast path)."""
+    return torch.float16 if torch.device(DEV).type == "cuda" else torch.bfloat16
+
+
+def test_embedder_autocast_close_to_fp32(exact_fp32):
+    """The embedding network under autocast (what an fp16 pipeline runs) gives fp32
+    embeddings close to the fp32 ones on the same clouds."""
+    from motskit.models.pointtrack import load_embedder
+    from motskit.pipeline import bundled_weights
+
+    images, dets = synth_frames(frames=1, width=1242, height=375, density=3.0)
+    emb = load_embedder(bundled_weights("pointtrack"), device=DEV)
+    clouds = emb.point_clouds(images[0], dets[0])
+    e32 = emb.embed_clouds(clouds)
+    with torch.autocast(torch.device(DEV).type, dtype=_half()):
+        e16 = emb.embed_clouds(clouds)
+    assert e16.dtype == np.float32 and e16.shape == e32.shape
+    cos = (e16 * e32).sum(1) / (np.linalg.norm(e16, axis=1) * np.linalg.norm(e32, axis=1))
+    assert cos.min() > 0.99, cos.min()
+
+
 # ---- SOLOv2 -------------------------------------------------------------------------------
 
 
@@ -206,6 +229,25 @@ def test_solov2_predict_cuda_matches_cpu(exact_fp32):
     j = iou.argmax(1)
     good = (iou.max(1) >= 0.95) & (np.abs(dc.scores - dg.scores[j]) < 0.01)
     assert good.mean() >= 0.95, (good.mean(), len(dc), len(dg))
+
+
+def test_solov2_predict_autocast_close_to_fp32():
+    """SOLOv2 predict under autocast (fp16 on CUDA) finds the fp32 detections: same class,
+    mask IoU >= 0.9, for at least 90% of those scoring >= 0.3."""
+    from motskit.models.solov2 import load_segmenter
+    from motskit.pipeline import bundled_weights
+
+    images, _ = synth_frames(frames=1)
+    seg = load_segmenter(bundled_weights("solov2"), device=DEV)
+    d32 = seg.predict(images, min_score=0.3)[0]
+    with torch.autocast(torch.device(DEV).type, dtype=_half()):
+        d16 = seg.predict(images, min_score=0.3)[0]
+    assert len(d32) >= 3 and d16.scores.dtype.kind == "f"
+    if len(d16) == 0:
+        pytest.fail(f"no detections under autocast ({len(d32)} in fp32)")
+    iou = mask_iou(d32.get_bitmaps(), d16.get_bitmaps())
+    iou[d32.classes[:, None] != d16.classes[None, :]] = 0
+    assert (iou.max(1) >= 0.9).mean() >= 0.9, (iou.max(1), len(d32), len(d16))
 
 
 def test_matrix_nms_cuda_equal_cpu(exact_fp32):
