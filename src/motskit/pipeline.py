@@ -44,8 +44,9 @@ class Embedder(Protocol):
 
 @dataclass
 class PipelineConfig:
-    """segmenter / embedder: checkpoint paths, or "bundled" for the weights shipped in
-    motskit/weights; embedder None = geometry-only tracking. tracker: preset name or YAML."""
+    """segmenter / embedder: checkpoint paths, model zoo names (`motskit weights list`), or
+    "bundled" for the weights shipped in motskit/weights; embedder None = geometry-only
+    tracking. tracker: preset name or YAML."""
 
     segmenter: str = "bundled"
     embedder: str | None = "bundled"
@@ -66,10 +67,6 @@ def bundled_weights(kind: Literal["solov2", "pointtrack"]) -> Path:
     if not files:
         raise FileNotFoundError(f"no bundled {kind} checkpoint in {WEIGHTS_DIR}")
     return files[0]
-
-
-def weights_path(spec: str, kind: Literal["solov2", "pointtrack"]) -> Path:
-    return bundled_weights(kind) if str(spec).lower() == "bundled" else Path(spec)
 
 
 class StageTimer:
@@ -106,10 +103,10 @@ def load_models(cfg: PipelineConfig):
     """(segmenter, embedder or None) of a PipelineConfig."""
     from motskit.app.checkpoints import load_embedder, load_pipeline_segmenter
 
-    segmenter = load_pipeline_segmenter(weights_path(cfg.segmenter, "solov2"), cfg.device)
+    segmenter = load_pipeline_segmenter(cfg.segmenter, cfg.device)
     embedder = None
     if cfg.embedder:
-        embedder = load_embedder(weights_path(cfg.embedder, "pointtrack"), cfg.device, trust=cfg.trust)
+        embedder = load_embedder(cfg.embedder, cfg.device, trust=cfg.trust)
     return segmenter, embedder
 
 

@@ -7,28 +7,31 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def load_embedder(path, device: str = "cpu", trust: bool = False):
-    """The PointTrack embedder of a motskit checkpoint ('bundled': the shipped weights)."""
-    from motskit.pipeline import weights_path
+def resolve(spec, role: str) -> Path:
+    """A --segmenter / --embedder value -> checkpoint path: 'bundled' (the shipped weights), an
+    existing file, or a model zoo name (motskit.app.zoo; fetched and converted on first use)."""
+    from motskit.app.zoo import resolve_weights
+    from motskit.pipeline import bundled_weights
 
-    try:
-        from motskit.models.pointtrack import load_embedder as _load
-    except ImportError as e:  # pragma: no cover - broken install
-        raise ValueError(f"--embedder needs motskit.models.pointtrack ({e}); "
-                         "run without --embedder for geometry-only tracking") from None
-    return _load(weights_path(str(path), "pointtrack"), device, trust=trust)
+    if str(spec).lower() == "bundled":
+        return bundled_weights("solov2" if role == "segmenter" else "pointtrack")
+    return Path(resolve_weights(str(spec), role=role))
 
 
-def load_pipeline_segmenter(path, device: str = "cpu"):
-    """A segmenter with .predict(images, min_score) (motskit.models.load_segmenter when
-    available, else the SOLOv2 loader). Segmenter checkpoints are always read
-    weights_only; published files go through `motskit convert` (which has --trust)."""
-    path = Path(path)
-    try:
-        from motskit.models import load_segmenter
-    except ImportError:
-        from motskit.models.solov2 import load_segmenter
-    return load_segmenter(path, device)
+def load_embedder(spec, device: str = "cpu", trust: bool = False):
+    """The PointTrack embedder of a checkpoint (see `resolve`)."""
+    from motskit.models.pointtrack import load_embedder as _load
+
+    return _load(resolve(spec, "embedder"), device, trust=trust)
+
+
+def load_pipeline_segmenter(spec, device: str = "cpu"):
+    """A segmenter with .predict(images, min_score) (motskit.models.load_segmenter: SOLOv2 or
+    Spatial Embeddings). Segmenter checkpoints are always read weights_only; published files
+    go through `motskit convert` (which has --trust) or the model zoo."""
+    from motskit.models import load_segmenter
+
+    return load_segmenter(resolve(spec, "segmenter"), device)
 
 
 def training_data(path, trust: bool = False) -> dict | None:

@@ -192,11 +192,10 @@ def run_tracking(cfg: PipelineConfig, source, out_dir, sequences=None, max_frame
     from motskit.pipeline import load_models
 
     segmenter, embedder = load_models(cfg)
-    from motskit.app.checkpoints import synthetic_note
-    from motskit.pipeline import weights_path
+    from motskit.app.checkpoints import resolve, synthetic_note
 
-    note = synthetic_note({"segmenter": weights_path(cfg.segmenter, "solov2"),
-                           "embedder": weights_path(cfg.embedder, "pointtrack") if cfg.embedder else None},
+    note = synthetic_note({"segmenter": resolve(cfg.segmenter, "segmenter"),
+                           "embedder": resolve(cfg.embedder, "embedder") if cfg.embedder else None},
                           trust=cfg.trust)
     if note:
         log(note)
