@@ -35,7 +35,7 @@ from motskit.data.containers import Detections  # noqa: E402
 from motskit.data.kitti_mots import KittiMOTSLayout  # noqa: E402
 from motskit.models.pointtrack.config import EmbedderConfig, PointCloudConfig  # noqa: E402
 from motskit.models.pointtrack.embedder import Embedder, build_model, load_embedder  # noqa: E402
-from motskit.models.pointtrack.train import track_and_evaluate  # noqa: E402
+from motskit.app.validation import track_and_evaluate  # noqa: E402
 
 
 def time_embed(emb: Embedder, img, dets, repeats=5) -> float:

@@ -9,14 +9,13 @@ cost does not depend on the weights; post-processing does, so `--segmenter CKPT`
 trained one). The tracking stages (point clouds, embedding network, association) run on the
 sequence's ground-truth masks, so they see realistic object counts whatever the segmenter
 finds. The numpy per-object point-cloud reference (PointTrack's way) is timed on the same
-masks in the same run. The paper's column is its V100 figure; ratios are paper / motskit.
+masks in the same run. The paper's column is its V100 figure; ratios are paper / motskit. Writes
+the result with the run record of benchmarks/_harness.py (command, commit, load, CPU).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+import _harness as H
 from motskit.data import kitti_mots as km
 from motskit.data.classes import IGNORE
 from motskit.data.synth import SynthConfig, generate
@@ -49,6 +49,7 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     dev = args.device
+    run = H.record(args, seed=4242)
 
     with tempfile.TemporaryDirectory() as tmp:
         generate(tmp, SynthConfig(frames=args.frames, sequences=1, seed=4242, density=2.0), progress=False,
@@ -113,12 +114,11 @@ def main() -> None:
     pc = s["point_clouds"]["mean_ms"]
     print(f"point clouds: numpy per-object reference {np.mean(ref_ms):.1f} ms vs batched torch {pc:.1f} ms "
           f"= {np.mean(ref_ms) / pc:.1f}x")
-    out = {"device": dev, "platform": platform.platform(), "processor": platform.processor(),
-           "frames": args.frames, "objects_mean": float(np.mean(n_obj)), "stages": rows,
+    out = {"device": dev, "frames": args.frames, "objects_mean": float(np.mean(n_obj)), "stages": rows,
            "overall_ms": tot, "numpy_pointcloud_ref_ms": float(np.mean(ref_ms)),
            "segmenter": args.segmenter, "points": [embedder.points.n_fg, embedder.points.n_env]}
-    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.json).write_text(json.dumps(out, indent=2))
+    p = H.write_result(Path(args.json).stem, rows, run, out_dir=Path(args.json).parent, extra=out)
+    print(f"wrote {p}")
 
 
 if __name__ == "__main__":

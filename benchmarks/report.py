@@ -212,6 +212,33 @@ ROWS: list[Row] = [
         },
     ),
     Row(
+        what="SOLOv2 per 1242x375 frame, CPU, {threads} torch thread(s), random weights with the category bias raised "
+             "({d18} / {d34} / {d50} masks kept), {iters} interleaved rounds, load {load:.1f}",
+        file="segmentation_cpu.json",
+        motskit="torch eager / onnxruntime end to end: R18-light {t18:.0f} / {o18:.0f} ms ({x18:.2f}x), R34-light "
+                "{t34:.0f} / {o34:.0f} ms ({x34:.2f}x), R50 {t50:.0f} / {o50:.0f} ms ({x50:.2f}x); network alone "
+                "{n18:.2f}x / {n34:.2f}x / {n50:.2f}x",
+        reference="post-processing with the earlier full-frame upsampling (same masks): bundled checkpoint on "
+                  "synthetic frames ({bn} frames, {bm} masks) {bq:.0f} vs {bp:.0f} ms per frame now ({bx:.2f}x); "
+                  "R18-light random weights {q18:.0f} vs {p18:.0f} ms ({px18:.2f}x)",
+        fields={
+            "threads": ("run", "config", "threads"), "iters": ("run", "config", "iters"),
+            "load": ("run", "machine", "load_average", 0),
+            **{f"t{k}": ("rows", Pick("model", m), "total_torch_ms") for k, m in (("18", "r18_light"), ("34", "r34_light"), ("50", "r50"))},
+            **{f"o{k}": ("rows", Pick("model", m), "total_onnx_ms") for k, m in (("18", "r18_light"), ("34", "r34_light"), ("50", "r50"))},
+            **{f"x{k}": ("rows", Pick("model", m), "onnx_end_to_end_speedup") for k, m in (("18", "r18_light"), ("34", "r34_light"), ("50", "r50"))},
+            **{f"n{k}": ("rows", Pick("model", m), "onnx_net_speedup_min") for k, m in (("18", "r18_light"), ("34", "r34_light"), ("50", "r50"))},
+            **{f"d{k}": ("rows", Pick("model", m), "post_detections") for k, m in (("18", "r18_light"), ("34", "r34_light"), ("50", "r50"))},
+            "bn": ("bundled_post", "frames"), "bm": lambda d: sum(d["bundled_post"]["masks_per_frame"]),
+            "p18": ("rows", Pick("model", "r18_light"), "post", "wall_ms", "min"),
+            "q18": ("rows", Pick("model", "r18_light"), "post_full_frame", "wall_ms", "min"),
+            "px18": ("rows", Pick("model", "r18_light"), "post_speedup_min"),
+            "bp": ("bundled_post", "post_ms_per_frame", "post", "min"),
+            "bq": ("bundled_post", "post_ms_per_frame", "post, full-frame upsampling", "min"),
+            "bx": ("bundled_post", "speedup_min"),
+        },
+    ),
+    Row(
         what="bundled SOLOv2 (`tiny` R18 width 32, {weights}) on a synthetic split never used for choosing "
              "({frames} frames {size}, generator seed {seed})",
         file="seg_ap.json",
@@ -298,15 +325,17 @@ def main(argv=None) -> int:
     g.add_argument("--check", action="store_true", help="exit 1 if README.md's table differs from the JSON")
     g.add_argument("--print", action="store_true", help="print the table only")
     ap.add_argument("--readme", default=str(README))
+    ap.add_argument("--results", default=str(RESULTS), help="folder of the JSON files (default benchmarks/results)")
     args = ap.parse_args(argv)
+    res = Path(args.results)
     if args.print:
-        print(render())
+        print(render(results=res))
         return 0
     if args.check:
-        diff = check(Path(args.readme))
-        print("\n".join(diff) if diff else "README table matches benchmarks/results/*.json")
+        diff = check(Path(args.readme), results=res)
+        print("\n".join(diff) if diff else "README table matches the JSON files")
         return 1 if diff else 0
-    changed = write(Path(args.readme))
+    changed = write(Path(args.readme), results=res)
     print(f"{args.readme}: {'table regenerated' if changed else 'already up to date'}")
     return 0
 

@@ -4,7 +4,8 @@ Steps (spec section 3): sigmoid + points NMS on the category maps, score thresho
 dynamic 1x1 conv of the selected kernels over the mask features, mask threshold, drop masks
 whose 1/4-scale area is <= their level's stride, maskness rescoring, top `nms_pre`,
 Matrix NMS, `update_thr`, top `max_per_img`, x4 bilinear upsample, crop the padding, resize
-to the original image, binarise. Works on any device and on ONNX outputs (as tensors).
+to the original image, binarise (computed only inside each kept mask's reach, with the same
+values: `_binary_masks_windowed`). Works on any device and on ONNX outputs (as tensors).
 
 Head labels are mapped to KITTI MOTS classes (config.head_to_mots) before Matrix NMS, and
 unmapped labels are dropped: with a COCO head, car/bus/truck masks of one vehicle then
@@ -12,6 +13,8 @@ suppress each other as one class instead of surviving as duplicates.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import torch
@@ -30,7 +33,10 @@ def points_nms(heat: torch.Tensor) -> torch.Tensor:
 
 
 def _upsample_masks(soft: torch.Tensor, meta: dict, chunk: int = 16) -> torch.Tensor:
-    """(N, h/4, w/4) soft masks -> (N, H0, W0) soft masks at the original size."""
+    """(N, h/4, w/4) soft masks -> (N, H0, W0) soft masks at the original size: x4 bilinear
+    to the padded input size, crop the padding, bilinear to the original size. The reference
+    for `_binary_masks_windowed` (which computes the same values only where they can exceed
+    the threshold)."""
     ph, pw = meta["pad_shape"]
     ih, iw = meta["img_shape"]
     out = []
@@ -40,6 +46,116 @@ def _upsample_masks(soft: torch.Tensor, meta: dict, chunk: int = 16) -> torch.Te
         out.append(F.interpolate(m, size=tuple(meta["ori_shape"]), mode="bilinear",
                                  align_corners=False)[0])
     return torch.cat(out) if out else soft.new_zeros((0, *meta["ori_shape"]))
+
+
+def _lin(x: torch.Tensor, size: int) -> torch.Tensor:
+    """(B, L) -> (B, size): 1-d linear interpolation along the last dim (align_corners False)."""
+    return F.interpolate(x[None], size=size, mode="linear", align_corners=False)[0]
+
+
+def _reach(lo: int, hi: int, n_in: int, n_out: int) -> tuple[int, int]:
+    """Output indices [a, b) of an n_in -> n_out linear resize that may read any input index in
+    [lo, hi) (conservative: a margin of 2 each side covers rounding and the clamp at 0)."""
+    s = n_in / n_out
+    a = math.floor((lo - 0.5) / s - 0.5) - 2
+    b = math.ceil((hi + 0.5) / s - 0.5) + 2
+    return max(a, 0), min(b, n_out)
+
+
+def _needs(a: int, b: int, n_in: int, n_out: int) -> tuple[int, int]:
+    """Input indices [lo, hi) that output indices [a, b) of an n_in -> n_out linear resize read
+    (conservative by 2 each side)."""
+    s = n_in / n_out
+    lo = math.floor(s * (a + 0.5) - 0.5) - 2
+    hi = math.floor(s * (b - 0.5) - 0.5) + 4
+    return max(lo, 0), min(hi, n_in)
+
+
+def _binary_masks_windowed(soft: torch.Tensor, meta: dict, thr: float, chunk: int = 16,
+                           full_above: float = 0.3) -> torch.Tensor:
+    """`_upsample_masks(soft, meta) > thr`, computed only inside each mask's window.
+
+    A bilinear value is a convex combination of the cells it reads, so an output pixel can
+    exceed thr >= 0 only where the cells it (transitively) reads include one above thr: the
+    window is the reach of the feature-resolution box of those cells through both resizes;
+    every pixel outside it is False in the reference too. Inside, each 2-d bilinear resize is
+    done as two 1-d passes (along W, then along H), which give bit-identical values to
+    torch's 2-d kernel on the CPU; each pass runs at full length along its axis (so every
+    output index maps to the same source indices and weights) but only over the rows /
+    columns the window needs, the others left at 0 (they feed only outputs that are thrown
+    away). Masks are batched in chunks of similar window size (a few dozen tensor ops per
+    chunk, not per mask); masks whose window covers more than `full_above` of the frame take
+    the reference path (full-length passes would cost more than the 2-d resize there)."""
+    n, h4, w4 = soft.shape
+    ph, pw = (int(v) for v in meta["pad_shape"])
+    ih, iw = (int(v) for v in meta["img_shape"])
+    H0, W0 = (int(v) for v in meta["ori_shape"])
+    dev = soft.device
+    out = torch.zeros((n, H0, W0), dtype=torch.bool, device=dev)
+    if n == 0:
+        return out
+    pos = soft > thr
+    rows_any, cols_any = pos.any(2), pos.any(1)  # (N, h4), (N, w4)
+    ar_h, ar_w = torch.arange(h4, device=dev), torch.arange(w4, device=dev)
+    box = torch.stack([torch.where(rows_any, ar_h, h4).amin(1), torch.where(rows_any, ar_h, -1).amax(1) + 1,
+                       torch.where(cols_any, ar_w, w4).amin(1), torch.where(cols_any, ar_w, -1).amax(1) + 1], 1)
+    win, full = [], []
+    for i, (r0, r1, c0, c1) in enumerate(box.tolist()):
+        if r1 <= r0 or c1 <= c0:
+            continue  # nothing above thr: all False
+        a, b = _reach(r0, r1, h4, ph)
+        R0, R1 = _reach(min(a, ih), min(b, ih), ih, H0)
+        a, b = _reach(c0, c1, w4, pw)
+        C0, C1 = _reach(min(a, iw), min(b, iw), iw, W0)
+        if R1 <= R0 or C1 <= C0:
+            continue
+        if (R1 - R0) * (C1 - C0) > full_above * H0 * W0:
+            full.append(i)
+        else:
+            win.append((i, R0, R1, C0, C1, *_needs(R0, R1, ih, H0), *_needs(C0, C1, iw, W0)))
+    for k in range(0, len(full), chunk):
+        idx = torch.tensor(full[k:k + chunk], device=dev)
+        out[idx] = _upsample_masks(soft[idx], meta, chunk) > thr
+    win.sort(key=lambda w: ((w[2] - w[1]) * (w[4] - w[3]), w[0]))
+    for k in range(0, len(win), chunk):
+        _windowed_chunk(soft, out, win[k:k + chunk], (h4, w4, ph, pw, ih, iw, H0, W0), thr)
+    return out
+
+
+def _windowed_chunk(soft, out, win, sizes, thr):
+    """One chunk of `_binary_masks_windowed`: win = [(mask, R0, R1, C0, C1, r2a, r2b, c2a, c2b)],
+    the output window and the rows / columns of the cropped stage-1 map it reads. Index lists
+    are padded to the chunk's longest by repeating their last entry (a repeated row or column
+    carries the same values, so the scatters below write the same value twice)."""
+    h4, w4, ph, pw, ih, iw, H0, W0 = sizes
+    dev = soft.device
+    w = torch.tensor(win, dtype=torch.int64, device=dev)
+    m, R0, R1, C0, C1, r2a, r2b, c2a, c2b = w.unbind(1)
+    b = len(win)
+
+    def span(lo, hi):  # (B, max len) indices lo.. hi-1, padded with hi-1
+        n = int((hi - lo).max())
+        return torch.minimum(lo[:, None] + torch.arange(n, device=dev), hi[:, None] - 1), n
+
+    ic, nc = span(c2a, c2b)  # columns of the cropped stage-1 map
+    ir, nr = span(r2a, r2b)  # rows of it
+    iC, nC = span(C0, C1)  # output window columns
+    iR, nR = span(R0, R1)  # output window rows
+    x = _lin(soft[m].reshape(b * h4, w4), pw).view(b, h4, pw)  # stage 1 along W, all feature rows
+    x = x.gather(2, ic[:, None, :].expand(b, h4, nc))  # (B, h4, nc)
+    y = _lin(x.transpose(1, 2).reshape(b * nc, h4), ph).view(b, nc, ph)  # stage 1 along H
+    y = y.gather(2, ir[:, None, :].expand(b, nc, nr)).transpose(1, 2)  # (B, nr, nc)
+    z = soft.new_zeros((b, nr, iw)).scatter_(2, ic[:, None, :].expand(b, nr, nc), y)
+    x = _lin(z.view(b * nr, iw), W0).view(b, nr, W0)  # stage 2 along W
+    x = x.gather(2, iC[:, None, :].expand(b, nr, nC))  # (B, nr, nC)
+    z = soft.new_zeros((b, ih, nC)).scatter_(1, ir[:, :, None].expand(b, nr, nC), x)
+    y = _lin(z.transpose(1, 2).reshape(b * nC, ih), H0).view(b, nC, H0)  # stage 2 along H
+    val = y.gather(2, iR[:, None, :].expand(b, nC, nR)).transpose(1, 2) > thr  # (B, nR, nC)
+    # paste the windows (the padded rows / columns repeat the last one: mask them out)
+    ok = ((torch.arange(nR, device=dev)[None, :, None] < (R1 - R0)[:, None, None])
+          & (torch.arange(nC, device=dev)[None, None, :] < (C1 - C0)[:, None, None]))
+    flat = (m[:, None, None] * (H0 * W0) + iR[:, :, None] * W0 + iC[:, None, :])[ok]
+    out.view(-1)[flat] = val[ok]
 
 
 def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tensor],
@@ -84,7 +200,10 @@ def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tenso
         sc, labels, idx = sc[keep], labels[keep], idx[keep]
     if idx.numel() == 0:
         return empty
-    masks = _upsample_masks(soft[idx], meta) > cfg.mask_thr
+    if cfg.mask_thr >= 0:  # windowed: same masks, computed only where they can be above mask_thr
+        masks = _binary_masks_windowed(soft[idx], meta, cfg.mask_thr)
+    else:
+        masks = _upsample_masks(soft[idx], meta) > cfg.mask_thr
     return masks, sc, labels
 
 
