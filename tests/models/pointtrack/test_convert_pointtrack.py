@@ -190,3 +190,16 @@ def test_cli_convert_pointtrack(tmp_path, capsys):
     (tmp_path / "bad.pth").write_bytes(b"not a checkpoint")
     assert main(["convert", "--from", "pointtrack", str(tmp_path / "bad.pth"), "--out", str(tmp_path / "x.pt")]) == 1
     assert "cannot read checkpoint" in capsys.readouterr().err
+
+
+def test_converted_embedder_under_cpu_autocast(tmp_path):
+    src = save_published(published_embedder_state(), tmp_path / "PointTrack.pthCar")
+    convert_pointtrack_file(src, tmp_path / "emb.pt")
+    emb = load_embedder(tmp_path / "emb.pt", "cpu")
+    fg, env, box = torch.rand(2, 1000, 5), torch.rand(2, 500, 8), torch.rand(2, 64)
+    cls = torch.tensor([1, 1])
+    with torch.no_grad():
+        ref = emb.model(fg, env, box, cls)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            out = emb.model(fg, env, box, cls)
+    assert out.dtype == torch.float32 and torch.nn.functional.cosine_similarity(out, ref).min() > 0.95

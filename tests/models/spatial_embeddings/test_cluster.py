@@ -172,3 +172,11 @@ def test_second_seed_channel_and_n_sigma_1():
     one = torch.cat([p[0:3], p[4:5]])  # n_sigma 1: the x sigma for both axes
     imap, scores = both(one, n_sigma=1, threshold=0.94, min_pixel=50)
     assert len(scores) == 1
+
+
+def test_half_precision_map_is_clustered_in_float32():
+    pred = synthetic_prediction(h=48, w=160, n_objects=3, seed=1, scatter=0.1)
+    half = pred.to(torch.bfloat16)
+    got = cluster(half, threshold=0.9, min_pixel=20)
+    ref = cluster_reference(half.float(), threshold=0.9, min_pixel=20)
+    assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1]) and len(got[1]) > 0

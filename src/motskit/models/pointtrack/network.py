@@ -130,7 +130,7 @@ class EmbeddingModel(nn.Module):
                 if len(idx) == 0:
                     continue
                 sub = [None if t is None else t[idx] for t in (fg_mask, env_mask)]
-                out[idx] = self.nets[str(c)](fg[idx], env[idx], box[idx], sub[0], sub[1])
+                out[idx] = self.nets[str(c)](fg[idx], env[idx], box[idx], sub[0], sub[1]).to(out.dtype)  # autocast
             return out
         ids = torch.tensor(self.class_ids, device=classes.device)
         hit = classes[:, None] == ids[None, :]
@@ -139,5 +139,5 @@ class EmbeddingModel(nn.Module):
             return out
         idx = known.nonzero().reshape(-1)
         sub = [None if t is None else t[idx] for t in (fg_mask, env_mask)]
-        out[idx] = self.net(fg[idx], env[idx], box[idx], sub[0], sub[1], cls=hit[idx].to(fg.dtype))
+        out[idx] = self.net(fg[idx], env[idx], box[idx], sub[0], sub[1], cls=hit[idx].to(fg.dtype)).to(out.dtype)
         return out

@@ -168,7 +168,7 @@ def cluster(prediction: torch.Tensor, n_sigma: int = 2, threshold: float = 0.94,
                          f"after 2 + {n_sigma} embedding channels")
     _, h, w = prediction.shape
     dev = prediction.device
-    flat = prediction.reshape(prediction.shape[0], -1)
+    flat = prediction.reshape(prediction.shape[0], -1).to(torch.float32)  # fp16 / bf16 maps (autocast)
     logit = flat[2 + n_sigma + seed_channel]
     idx = (logit > 0).nonzero().reshape(-1)
     seed = torch.sigmoid(logit.index_select(0, idx))

@@ -21,6 +21,7 @@ def cluster_reference(prediction: torch.Tensor, n_sigma: int = 2, threshold: flo
     "foreground" (pixels) and "seeds" (candidate seeds visited)."""
     _, h, w = prediction.shape
     dev = prediction.device
+    prediction = prediction.to(torch.float32)
     emb = torch.tanh(prediction[0:2]) + coordinate_grid(h, w, dev)
     sigma = prediction[2:2 + n_sigma]
     seed = torch.sigmoid(prediction[2 + n_sigma + seed_channel:2 + n_sigma + seed_channel + 1])
