@@ -17,7 +17,8 @@ the sum, so the whole command ends in time):
 
   env             torch / CUDA / cuDNN / NCCL versions, the device, every motskit module
                   imported on this torch (an API missing in an older torch shows here).
-  tests           `pytest -m cuda tests/test_cuda.py` (junit XML parsed: per-test outcome).
+  tests           `pytest -m cuda tests` (the dry run: tests/test_cuda.py), junit XML parsed:
+                  per-test outcome.
   latency_solov2  Table 2 layout, batch 1, one 1242x375 frame of ~30 objects at a time
                   (synthetic KITTI-like sequence): segmentation (SOLOv2 R34-light at random
                   init -- the network's cost; and the bundled trained tiny SOLOv2, whose
@@ -95,7 +96,7 @@ FULL = dict(width=1242, height=375, frames=30, warmup=3, density=5.0, car_fracti
 # code runs; its numbers mean nothing)
 DRY = dict(width=192, height=64, frames=1, warmup=0, density=2.0, car_fraction=0.6, synth_seed=4242,
            seg_presets=("tiny",),
-           points="auto", precisions=("fp32", "bf16"), bundled_precisions=("fp32",), agree_frames=0,
+           points="auto", precisions=("fp32", "bf16"), bundled_precisions=("fp32",), agree_frames=1,
            train_preset="tiny", train_minutes=0.05, train_sequences=1, train_frames=4,
            train_size=(192, 64), se_size=(64, 192))
 
@@ -105,7 +106,11 @@ DRY = dict(width=192, height=64, frames=1, warmup=0, density=2.0, car_fraction=0
 
 def _part_cmd(name: str, args, part_json: Path, seconds: float) -> list[str]:
     if name == "tests":
-        return [sys.executable, "-m", "pytest", "-m", "cuda", "tests/test_cuda.py", "-q", "-rA",
+        # the GPU run collects the whole suite (any cuda-marked test anywhere; a test module that
+        # does not import there shows as an error); the dry run only tests/test_cuda.py (CI
+        # collects the rest anyway, and collecting everything costs ~15 s on a loaded 2-core CPU)
+        where = ["tests/test_cuda.py"] if args.dry_run else ["tests", "--continue-on-collection-errors"]
+        return [sys.executable, "-m", "pytest", "-m", "cuda", *where, "-q", "-rA",
                 "-p", "no:cacheprovider", f"--junitxml={part_json.with_suffix('.xml')}"]
     cmd = [sys.executable, str(Path(__file__).resolve()), "--part", name, "--part-json", str(part_json),
            "--device", args.device, "--seconds", f"{seconds:.1f}"]
@@ -265,7 +270,13 @@ def summary(results, rows, args) -> str:
                 if m is not None:
                     tot[p] += m["mean_ms"]
             body.append([st, paper.get(st), *cells])
-        body.append(["overall", 247 if "se_network" in stages else 92, *[tot[p] for p in precs]])
+        # overall only where every stage was measured in that precision
+        full = {p: all(any(r["stage"] == st and r["precision"] == p for r in sub) for st in stages) for p in precs}
+        trk = ("point_clouds", "embedding", "association")
+        tsum = {p: sum(r["mean_ms"] for r in track if r["precision"] == p and r["stage"] in trk) for p in precs}
+        tfull = {p: all(any(r["stage"] == st and r["precision"] == p for r in track) for st in trk) for p in precs}
+        body.append(["tracking (3 stages)", 24, *[tsum[p] if tfull[p] else None for p in precs]])
+        body.append(["overall", 247 if "se_network" in stages else 92, *[tot[p] if full[p] else None for p in precs]])
         objs = next((r.get("objects_mean") for r in sub if r.get("objects_mean") is not None), None)
         lines += ["", f"Table 2 layout, {seg} + embedder + tracker, batch 1, mean ms per frame "
                       f"({objs and round(objs, 1)} objects/frame; tracking stages on the GT masks):",
@@ -703,9 +714,8 @@ def part_latency_se(args, w: PartWriter) -> None:
                         t0 = timer.start()
                         raw = seg.raw([img])[0]
                         t1 = timer.stop("se_network", t0)
-                    # the map as this precision's network hands it over, cast to fp32 for the clustering
-                    # (cluster() takes fp32: an fp16 / bf16 map fails in its matrix products)
-                    m = maps[t % len(maps)].to(raw.dtype).float()
+                    # the map in the dtype this precision's network hands over (cluster() casts to fp32)
+                    m = maps[t % len(maps)].to(raw.dtype)
                     _sync(dev)
                     t1 = timer.start()
                     d = api["instances_to_detections"](seg.cluster(m), seg.classes, MIN_SCORE)
