@@ -70,11 +70,15 @@ def bundled_weights(kind: Literal["solov2", "pointtrack"]) -> Path:
 
 
 class StageTimer:
-    """Wall-clock per stage, synchronising CUDA so GPU work is charged to its stage."""
+    """Wall-clock per stage, synchronising CUDA so GPU work is charged to its stage.
+    keep_samples: keep every duration in `times` (for benchmarks); False keeps running sums
+    only, so a long run's memory does not grow (the pipeline's own timer)."""
 
-    def __init__(self, device: str = "cpu"):
+    def __init__(self, device: str = "cpu", keep_samples: bool = True):
         self.sync = str(device).startswith("cuda")
+        self.keep = keep_samples
         self.times: dict[str, list[float]] = defaultdict(list)
+        self._sums: dict[str, list[float]] = defaultdict(lambda: [0, 0.0, 0.0])  # n, sum, sum of squares
 
     def _now(self) -> float:
         if self.sync:
@@ -88,14 +92,25 @@ class StageTimer:
 
     def stop(self, stage: str, t0: float) -> float:
         t1 = self._now()
-        self.times[stage].append(t1 - t0)
+        dt = t1 - t0
+        if self.keep:
+            self.times[stage].append(dt)
+        acc = self._sums[stage]
+        acc[0] += 1
+        acc[1] += dt
+        acc[2] += dt * dt
         return t1
 
     def summary(self) -> dict[str, dict[str, float]]:
         out = {}
-        for k, v in self.times.items():
-            a = np.asarray(v) * 1000.0
-            out[k] = {"mean_ms": float(a.mean()), "std_ms": float(a.std()), "n": len(a)}
+        for k, (n, s1, s2) in self._sums.items():
+            if self.keep:
+                a = np.asarray(self.times[k]) * 1000.0
+                out[k] = {"mean_ms": float(a.mean()), "std_ms": float(a.std()), "n": len(a)}
+            else:
+                mean = s1 / n
+                out[k] = {"mean_ms": 1000.0 * mean, "std_ms": 1000.0 * float(np.sqrt(max(s2 / n - mean * mean, 0.0))),
+                          "n": int(n)}
         return out
 
 
@@ -125,7 +140,7 @@ class MOTSPipeline:
         self.device = device
         self.seed = seed
         self.min_score = min_score
-        self.timer = StageTimer(device)
+        self.timer = StageTimer(device, keep_samples=False)  # running sums: memory does not grow
 
     @classmethod
     def from_config(cls, cfg: PipelineConfig) -> "MOTSPipeline":

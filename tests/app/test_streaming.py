@@ -140,3 +140,19 @@ def test_rle_centres_equal_the_decoded_centres_of_mass():
     got, want = mk.rle_centres(mk.encode(m)), mk.mask_centres(m)
     assert np.isnan(got[5]).all() and np.isnan(want[5]).all()
     np.testing.assert_allclose(got[:5], want[:5], rtol=0, atol=1e-4)
+
+
+def test_pipeline_timer_keeps_running_sums_only():
+    from motskit.pipeline import StageTimer
+
+    durations = [0.010, 0.030, 0.020, 0.050]
+    clock = iter(np.cumsum([0.0] + durations).tolist())
+    t = StageTimer("cpu", keep_samples=False)
+    t._now = lambda: next(clock)
+    t0 = t.start()
+    for _ in durations:
+        t0 = t.stop("segmentation", t0)
+    s = t.summary()["segmentation"]
+    assert t.times == {} and s["n"] == 4
+    assert s["mean_ms"] == pytest.approx(1000 * np.mean(durations))
+    assert s["std_ms"] == pytest.approx(1000 * np.std(durations))

@@ -56,6 +56,12 @@ def run(args) -> int:
     cfg = load_tracker_config(tracker)
     if (args.images is None) != (args.embedder is None):
         raise ValueError("--images and --embedder go together")
+    from pathlib import Path
+
+    if args.images is not None and not Path(args.images).is_dir():
+        raise FileNotFoundError(f"--images {args.images}: image folder not found")
+    if not Path(args.detections).is_dir():
+        raise FileNotFoundError(f"--detections {args.detections}: detections folder not found")
     check_output_dir(args.out)
     embedder = None
     if args.embedder:

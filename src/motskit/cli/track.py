@@ -82,7 +82,5 @@ def run(args) -> int:
     res = run_tracking(cfg, args.source, args.out, sequences=args.sequences, max_frames=args.max_frames,
                        progress=not args.quiet, outputs=outputs, read_ahead=args.read_ahead)
     print(f"tracked {sum(res['frames'].values())} frames -> {args.out}")
-    for w in res["warnings"]:
-        print(f"warning: {w}")
     print(format_timings(res["timings"]))
     return 0
