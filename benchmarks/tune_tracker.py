@@ -10,6 +10,9 @@ Every trial's rows go to benchmarks/results/tuning/trials.jsonl, one JSON object
 seed, HOTA / AssA / IDS; benchmarks/results/tuning/summary.json has the objective of each
 trial and the chosen diff. Copy the chosen values into motskit.tracking.config._DEFAULT by
 hand (the preset stays readable code) and rerun benchmarks/association.py for the report.
+The committed trials.jsonl is the run that chose today's default; its diffs name fields of the
+preset as it was then (gate.min_iou, gate.growth, similarity.centre_weight were removed after
+it, as no preset used them any more).
 
     python benchmarks/tune_tracker.py [--max-frames 100] [--seeds 0 1 2]
 """
@@ -33,14 +36,14 @@ from motskit import config as cfgmod  # noqa: E402
 from motskit.tracking.config import PRESETS, TrackerConfig, diff, load_tracker_config  # noqa: E402
 
 GRID = [  # (dotted key, values tried besides the current one)
-    ("gate.min_iou", [0.0, 0.1]),
-    ("gate.growth", [0.1]),
-    ("similarity.centre_weight", [0.1]),
-    ("gate.area_ratio", [3.0]),
-    ("gate.recovery", [0.5, 1.0]),
-    ("lifecycle.keep_alive", [15]),
-    ("lifecycle.birth_score", [0.4, 0.6]),
+    ("gate.centre", [0.8, 1.25]),
+    ("gate.new", [1.5, 3.0]),
+    ("gate.area_ratio", [0.0, 2.0, 4.0]),
+    ("gate.recovery", [0.0, 0.5, 1.5]),
+    ("lifecycle.keep_alive", [8, 15]),
+    ("lifecycle.birth_score", [0.3, 0.5]),
     ("motion.momentum", [0.3, 0.7]),
+    ("motion.cmc_min_tracks", [0, 5]),
     ("lifecycle.min_hits", [2]),
 ]
 

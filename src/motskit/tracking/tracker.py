@@ -88,14 +88,13 @@ class Tracker:
         scores = dets.scores[sel].astype(np.float64)
         det_track = np.full(len(sel), -1)  # row of the track each detection went to
         self.last_stages = {}
-        n_old = len(self.tracks)
         for c in TRACKED:
             di = np.flatnonzero(dets.classes[sel] == c)
             d = S.Dets([crops[k] for k in di], boxes[di], areas[di], centres[di], scores[di],
                        None if emb is None else emb[di])
             rows, pos = self._associate(t, c, d)
             det_track[di[pos]] = rows
-        ids = self._finish(t, det_track, n_old)
+        ids = self._finish(t, det_track)
         out_ids = np.full(n, -1, np.int64)
         out_ids[sel] = ids
         t_assoc = time.perf_counter()
@@ -218,7 +217,7 @@ class Tracker:
                 e = T.emb[i]
                 T.emb[i] = d.emb[j].copy() if e is None or m == 0 else m * e + (1 - m) * d.emb[j]
 
-    def _finish(self, t: int, det_track: np.ndarray, n_old: int) -> np.ndarray:
+    def _finish(self, t: int, det_track: np.ndarray) -> np.ndarray:
         """Transition every track; ids for the newly confirmed; -> the id of each detection."""
         T, cfg = self.tracks, self.config
         matched = np.zeros(len(T), bool)
