@@ -710,20 +710,17 @@ def part_latency_se(args, w: PartWriter) -> None:
             counts = []
             with torch.inference_mode():
                 for t, img in enumerate(images):
+                    tm = timer if t >= sz["warmup"] else StageTimer(str(dev))  # warm-up frames: untimed
                     with _autocast(dev, prec):
-                        t0 = timer.start()
+                        t0 = tm.start()
                         raw = seg.raw([img])[0]
-                        t1 = timer.stop("se_network", t0)
+                        tm.stop("se_network", t0)
                     # the map in the dtype this precision's network hands over (cluster() casts to fp32)
                     m = maps[t % len(maps)].to(raw.dtype)
-                    _sync(dev)
-                    t1 = timer.start()
+                    t1 = tm.start()
                     d = api["instances_to_detections"](seg.cluster(m), seg.classes, MIN_SCORE)
-                    timer.stop("se_clustering", t1)
-                    if t < sz["warmup"]:
-                        timer.times["se_network"].pop()
-                        timer.times["se_clustering"].pop()
-                    else:
+                    tm.stop("se_clustering", t1)
+                    if t >= sz["warmup"]:
                         counts.append(len(d))
             found[prec] = counts
             w.add(*_stage_rows(timer, SE_NAME, prec, objects, ["se_network", "se_clustering"],
