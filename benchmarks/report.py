@@ -82,6 +82,22 @@ def _mean_over_seeds(doc, seeds, tracker, cls="mean", metric="HOTA"):
     return fmean(doc["per_seed"][str(s)][tracker][cls][metric] for s in seeds)
 
 
+PROFILES = ("light", "occlusion", "noisy", "fp-heavy")
+
+
+def _profiles(doc, cls, method, metric="HOTA", fmt="{:.1f}"):
+    """'a / b / c / d' over the damage profiles, from the benchmark's per-profile aggregate rows."""
+    out = []
+    for prof in PROFILES:
+        hits = [r for r in doc["aggregate"] if r["profile"] == prof and r["class"] == cls
+                and r["method"] == method and r["split"] == "report"]
+        if not hits:
+            raise KeyError(f"no aggregate row {prof}/{cls}/{method}")
+        v = hits[0][metric]
+        out.append(fmt.format(100 * v if fmt == "{:.1f}" else v))
+    return " / ".join(out)
+
+
 
 # ---------------------------------------------------------------------------------------------
 # the table, in README order
@@ -161,46 +177,71 @@ ROWS: list[Row] = [
         },
     ),
     Row(
-        what="association, {obj:.1f} objects per frame (real trajectories; load {load:.1f})",
-        file="association.json",
-        motskit="default: features {f:.2f} + matching {a:.2f} + disjoint output {o:.2f} = {tot:.2f} ms",
-        reference="seed paper's rule {pa:.2f} + {po:.2f} ms (features {pf:.2f}); IoU-only Hungarian {ia:.2f} + {io:.2f}",
+        what="association, {obj:.1f} real car masks per frame ({n} frames; load {load:.1f})",
+        file="association_timing.json",
+        motskit="default, whole `update`: {bm:.2f} ms from bitmaps, {rl:.2f} ms from RLEs (medians from bitmaps: "
+                "features {f:.2f} + associate {a:.2f} + output {o:.2f} ms)",
+        reference="BoxMOT `update`, KITTI setting: BoT-SORT {bot:.2f}, ByteTrack {bt:.2f}, BoostTrack {bo:.2f}, "
+                  "HybridSORT {hy:.2f} ms",
         fields={
-            "obj": ("dense_timing", "objects_per_frame"), "load": ("load_average", 0),
-            "f": ("dense_timing", "features_ms", "default"), "a": ("dense_timing", "associate_ms", "default"),
-            "o": ("dense_timing", "output_ms", "default"),
-            "tot": lambda d: sum(d["dense_timing"][k]["default"] for k in ("features_ms", "associate_ms", "output_ms")),
-            "pf": ("dense_timing", "features_ms", "paper"), "pa": ("dense_timing", "associate_ms", "paper"),
-            "po": ("dense_timing", "output_ms", "paper"),
-            "ia": ("dense_timing", "associate_ms", "iou-baseline"), "io": ("dense_timing", "output_ms", "iou-baseline"),
+            "obj": ("dense_timing", "objects_per_frame"), "n": ("dense_timing", "frames"),
+            "load": ("dense_timing", "load", 0),
+            "bm": ("dense_timing", "ms_per_frame", "default (bitmaps in)"),
+            "rl": ("dense_timing", "ms_per_frame", "default (RLE in)"),
+            "f": ("dense_timing", "default_parts_ms_median", "features"),
+            "a": ("dense_timing", "default_parts_ms_median", "associate"),
+            "o": ("dense_timing", "default_parts_ms_median", "output"),
+            "bot": ("dense_timing", "ms_per_frame", "BoT-SORT:kitti"),
+            "bt": ("dense_timing", "ms_per_frame", "ByteTrack:kitti"),
+            "bo": ("dense_timing", "ms_per_frame", "BoostTrack:kitti"),
+            "hy": ("dense_timing", "ms_per_frame", "HybridSORT:kitti"),
         },
     ),
+    *[
+        Row(
+            what=f"{cls}s on real trajectories, geometry only, REPORT sequences (first 100 frames), HOTA mean of "
+                 "seeds 0-2, damage profiles light / occlusion / noisy / fp-heavy",
+            file="association.json",
+            motskit="default {d}; of the clean oracle {fr}",
+            reference="clean oracle (true ids, false positives dropped) {co}; seed paper's rule {pa}; "
+                      "PointTrack's rule {pt}; IoU-only Hungarian {io}",
+            fields={
+                "d": lambda x, c=cls: _profiles(x, c, "default"),
+                "fr": lambda x, c=cls: _profiles(x, c, "default", "HOTA_frac", "{:.1%}"),
+                "co": lambda x, c=cls: _profiles(x, c, "clean-oracle"),
+                "pa": lambda x, c=cls: _profiles(x, c, "paper"),
+                "pt": lambda x, c=cls: _profiles(x, c, "pointtrack"),
+                "io": lambda x, c=cls: _profiles(x, c, "iou-baseline"),
+            },
+        )
+        for cls in ("car", "pedestrian")
+    ],
+    *[
+        Row(
+            what=f"{cls}s, same detections, BoxMOT 25.0.0 peers (setting fixed in advance for KITTI: min_hits 1, "
+                 "track_buffer 90, det_thresh 0.5), HOTA mean of seeds 0-2, same four profiles",
+            file="association_peers.json",
+            motskit="see the row above",
+            reference="ByteTrack {bt}; OC-SORT {oc}; Deep OC-SORT (no ReID) {do}; BoT-SORT (no ReID, no CMC) {bo}; "
+                      "BoostTrack (no ReID, no CMC) {bs}; HybridSORT (no ReID) {hy}",
+            fields={
+                k: (lambda x, c=cls, m=m: _profiles(x, c, m + ":kitti"))
+                for k, m in (("bt", "ByteTrack"), ("oc", "OC-SORT"), ("do", "DeepOCSORT"), ("bo", "BoT-SORT"),
+                             ("bs", "BoostTrack"), ("hy", "HybridSORT"))
+            },
+        )
+        for cls in ("car", "pedestrian")
+    ],
     Row(
-        what="cars on real trajectories, geometry only (held-out sequences)",
-        file="association.json",
-        motskit="default: HOTA {d:.1f} streaming, {s:.1f} with offline stitching (IDS {di:.0f} / {si:.0f})",
-        reference="oracle HOTA {o:.1f} (reached: {r:.1%} streaming, {rs:.1%} stitched; target 95%); IoU-only "
-                  "Hungarian HOTA {b:.1f}, IDS {bi:.0f}",
-        fields={
-            "d": lambda x: 100 * x["classes"]["car"]["rows"]["default"]["HOTA"],
-            "s": lambda x: 100 * x["classes"]["car"]["rows"]["default+stitch"]["HOTA"],
-            "di": ("classes", "car", "rows", "default", "IDS"),
-            "si": ("classes", "car", "rows", "default+stitch", "IDS"),
-            "o": lambda x: 100 * x["classes"]["car"]["rows"]["oracle"]["HOTA"],
-            "r": ("classes", "car", "default_over_oracle_hota"),
-            "rs": ("classes", "car", "offline_over_oracle_hota"),
-            "b": lambda x: 100 * x["classes"]["car"]["rows"]["iou-baseline"]["HOTA"],
-            "bi": ("classes", "car", "rows", "iou-baseline", "IDS"),
-        },
-    ),
-    Row(
-        what="tracking the bundled segmenter's own detections (4 driving sequences x 150 frames, 960x288 per seed)",
+        what="tracking the bundled segmenter's own detections (4 driving sequences x 150 frames, 960x288 per seed; "
+             "run {t} with the tracker before the issue-13 rebuild, not rerun since)",
         file="pipeline_tracking.json",
         motskit="default + embedder: mean HOTA {new:.1f} on seed 7 (never used for choosing); {cho:.1f} on seeds "
                 "5, 6 (used to choose emb_close)",
         reference="seed 7: geometry only {geo7:.1f}, emb_close 2 {ec7:.1f}, PointTrack rule + embedder {pt7:.1f}; "
                   "seeds 5, 6: {geo56:.1f}, {ec56:.1f}, {pt56:.1f}",
         fields={
+            "t": ("time_utc",),
             "new": lambda d: _mean_over_seeds(d, [7], "default + embedder"),
             "cho": lambda d: _mean_over_seeds(d, [5, 6], "default + embedder"),
             "geo7": lambda d: _mean_over_seeds(d, [7], "default, geometry only"),

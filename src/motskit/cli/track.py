@@ -23,9 +23,11 @@ def add_tracker_arg(p) -> None:
 
 def add_pipeline_args(p) -> None:
     p.add_argument("--segmenter", default="bundled", metavar="CKPT",
-                   help="motskit SOLOv2 checkpoint, or 'bundled' (default: the bundled synthetic-data weights)")
+                   help="motskit segmenter checkpoint (SOLOv2 or Spatial Embeddings), a model-zoo name "
+                        "(`motskit weights list`), or 'bundled' (default: the bundled synthetic-data weights)")
     p.add_argument("--embedder", default="bundled", metavar="CKPT",
-                   help="PointTrack checkpoint, 'bundled', or 'none' for geometry-only tracking")
+                   help="PointTrack embedder checkpoint, a model-zoo name, 'bundled', or 'none' for "
+                        "geometry-only tracking")
     add_tracker_arg(p)
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N or mps (checked first)")
     p.add_argument("--seed", type=int, default=0, help="seed of the embedder's point sampling (per sequence)")
