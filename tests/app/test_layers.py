@@ -28,13 +28,11 @@ def test_models_import_neither_tracking_nor_app():
     assert {k: v for k, v in bad.items() if v} == {}
 
 
-def test_tracking_does_not_import_app_or_cli():
-    shim = SRC / "tracking" / "associate_files.py"  # re-export of the old path, nothing else
-    bad = {str(p.relative_to(SRC)): sorted(m for m in _imports(p) if m.startswith(("motskit.app", "motskit.cli")))
-           for p in (SRC / "tracking").rglob("*.py") if p != shim}
+def test_tracking_and_eval_do_not_import_app_or_cli():
+    bad = {str(p.relative_to(SRC)): sorted(m for m in _imports(p)
+                                           if m.startswith(("motskit.app", "motskit.cli", "motskit.pipeline")))
+           for d in ("tracking", "eval") for p in (SRC / d).rglob("*.py")}
     assert {k: v for k, v in bad.items() if v} == {}
-    body = [n for n in ast.parse(shim.read_text()).body if not isinstance(n, ast.Expr)]
-    assert all(isinstance(n, ast.ImportFrom) for n in body)
 
 
 def test_pipeline_uses_protocols_not_hasattr():

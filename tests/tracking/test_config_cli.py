@@ -92,7 +92,7 @@ def test_associate_cli_bad_input_names_file_and_line(tmp_path, capsys):
 def test_associate_dir_with_embedder_reseeds_per_sequence(tmp_path):
     """A stand-in embedder (embed + reset) sees each frame's image and detections; its
     embeddings drive the association; it is re-seeded per sequence."""
-    from motskit.tracking.associate_files import associate_dir
+    from motskit.app.associate import associate_dir
     import cv2
 
     det, img = tmp_path / "det", tmp_path / "img"

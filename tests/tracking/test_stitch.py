@@ -8,7 +8,7 @@ import pytest
 from motskit.data.containers import Detections, Sequence
 from motskit import config as cfgmod
 from motskit.tracking import TrackerConfig, load_tracker_config
-from motskit.tracking.associate_files import track_sequence
+from motskit.app.associate import track_sequence
 from motskit.tracking.stitch import links, observe, stitch, stitch_links
 
 H, W = 80, 400
