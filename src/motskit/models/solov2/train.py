@@ -223,6 +223,24 @@ def _dist_info():
     return 0, 1, 0
 
 
+def setup_process(cfg, device) -> tuple[int, int, torch.device]:
+    """This process's (rank, world size, device) under torchrun or alone: joins the process
+    group (nccl on CUDA, gloo on CPU), sets the thread count and seeds every RNG with
+    cfg.seed + rank. Shared by every segmenter's training loop."""
+    rank, world, local_rank = _dist_info()
+    device = torch.device(device)
+    if device.type == "cuda" and world > 1:
+        device = torch.device("cuda", local_rank)
+        torch.cuda.set_device(device)
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+    seed = cfg.seed + rank
+    random.seed(seed); np.random.seed(seed); torch.manual_seed(seed)
+    return rank, world, device
+
+
 def _atomic_save(obj, path: Path) -> None:
     with atomic_write(path) as tmp:
         torch.save(obj, tmp)
@@ -257,17 +275,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
     from motskit.models.solov2.model import SOLOv2  # the model engineer's module
 
     out = Path(out)
-    rank, world, local_rank = _dist_info()
-    device = torch.device(device)
-    if device.type == "cuda" and world > 1:
-        device = torch.device("cuda", local_rank)
-        torch.cuda.set_device(device)
-    if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-    if cfg.num_threads:
-        torch.set_num_threads(cfg.num_threads)
-    seed = cfg.seed + rank
-    random.seed(seed); np.random.seed(seed); torch.manual_seed(seed)
+    rank, world, device = setup_process(cfg, device)
 
     mcfg = model_config(cfg)
     dataset = build_dataset(data, cfg, cfg.train_split, train_transform(cfg.augment))

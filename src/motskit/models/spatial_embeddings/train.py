@@ -91,17 +91,7 @@ def train(cfg: SETrainConfig, data, out, device="cpu", resume: bool = False, pro
     from motskit.models.spatial_embeddings.segmenter import save_se_checkpoint
 
     out = Path(out)
-    rank, world, local_rank = seg_train._dist_info()
-    device = torch.device(device)
-    if device.type == "cuda" and world > 1:
-        device = torch.device("cuda", local_rank)
-        torch.cuda.set_device(device)
-    if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-    if cfg.num_threads:
-        torch.set_num_threads(cfg.num_threads)
-    seed = cfg.seed + rank
-    random.seed(seed); np.random.seed(seed); torch.manual_seed(seed)
+    rank, world, device = seg_train.setup_process(cfg, device)
     mcfg = se_model_config(cfg)
     if cfg.lr_schedule not in ("step", "cosine") or cfg.schedule_clock not in ("iters", "time"):
         raise ValueError(f"lr_schedule must be step / cosine and schedule_clock iters / time, got "
