@@ -6,7 +6,11 @@ from __future__ import annotations
 
 
 def register(tsub) -> None:
-    p = tsub.add_parser("seg", help="train a segmenter (SOLOv2 or Spatial Embeddings)")
+    p = tsub.add_parser("seg", help="train a segmenter (SOLOv2 or Spatial Embeddings)",
+                        description="Train SOLOv2 or Spatial Embeddings on a KITTI MOTS layout root (KITTI "
+                                    "MOTS, `motskit synth` output) or a COCO / KINS JSON, classes merged to car "
+                                    "and pedestrian. Writes resumable checkpoints, metrics.csv and run.json to "
+                                    "--out; under torchrun every rank trains (DDP, gloo on CPU, nccl on GPU).")
     p.add_argument("--model", default="solov2", choices=("solov2", "spatial-embeddings"),
                    help="which segmenter (default solov2); the recipe YAML is that model's")
     p.add_argument("--data", required=True,
@@ -18,7 +22,7 @@ def register(tsub) -> None:
     p.add_argument("--epochs", type=int, default=None, help="override the recipe's epochs")
     p.add_argument("--init-weights", default=None, metavar="CKPT",
                    help="start from this motskit SOLOv2 checkpoint (fine-tune; e.g. `motskit convert` output)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
@@ -29,7 +33,7 @@ def _run_se(args) -> int:
     if args.init_weights:
         raise ValueError("--init-weights is for SOLOv2; start a Spatial Embeddings run from scratch")
     cfg = load(SETrainConfig, args.config, {"epochs": args.epochs} if args.epochs is not None else None)
-    res = train(cfg, args.data, args.out, device=args.device, resume=args.resume, progress=not args.no_progress)
+    res = train(cfg, args.data, args.out, device=args.device, resume=args.resume, progress=not args.quiet)
     last = res["last"]
     print(f"trained {res['epochs']} epochs, {res['iterations']} iterations in {res['seconds']:.0f} s; "
           f"last loss {last.get('loss', float('nan')):.4f} (instance {last.get('instance', float('nan')):.4f}, "
@@ -47,7 +51,7 @@ def run(args) -> int:
     overrides = {k: v for k, v in (("epochs", args.epochs), ("init_weights", args.init_weights)) if v is not None}
     cfg = load(TrainSegConfig, args.config, overrides or None)
     res = train(cfg, args.data, args.out, device=args.device, resume=args.resume,
-                progress=not args.no_progress)
+                progress=not args.quiet)
     last = res["last"]
     print(f"trained {res['epochs']} epochs, {res['iterations']} iterations in {res['seconds']:.0f} s; "
           f"last loss {last.get('loss', float('nan')):.4f} (cate {last.get('loss_cate', float('nan')):.4f}, "

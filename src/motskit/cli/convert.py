@@ -66,7 +66,11 @@ def run(args) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("convert", help="convert a published SOLOv2 / PointTrack checkpoint to motskit's layout")
+    p = sub.add_parser("convert", help="convert a published SOLOv2 / PointTrack checkpoint to motskit's layout",
+                       description="Convert a published checkpoint (mmdetection, WXinlong/SOLO or AdelaiDet "
+                                   "SOLOv2; PointTrack's Spatial Embeddings segmenter or embedder) into a "
+                                   "motskit checkpoint, strictly: a missing, extra or mis-shaped tensor is an "
+                                   "error naming it. Read as tensors only unless --trust.")
     p.add_argument("--from", dest="source", required=True, choices=(*FORMATS, "pointtrack"),
                    help="layout of the input: mmdet (mmdetection 2.x/3.x), solo (WXinlong/SOLO), "
                         "adelaidet (AdelaiDet/detectron2), pointtrack (PointTrack's best_seed_model.pthCar "
