@@ -34,14 +34,13 @@ from motskit.models.pointtrack import load_embedder
 from motskit.models.solov2.checkpoint import load_segmenter
 from motskit.pipeline import PipelineConfig, bundled_weights
 from motskit.tracking import load_tracker_config
-from motskit.tracking.associate_files import associate_dir
+from motskit.app.associate import associate_dir
 
 # (row name, tracker preset, per-class overrides, with the embedder)
 ROWS = [
     ("default, geometry only", "default", None, False),
     ("default + embedder", "default", None, True),
-    ("default + embedder, flow_fallback off", "default", {"flow_fallback": False}, True),
-    ("default + embedder, emb_close 2", "default", {"emb_close": 2.0}, True),
+    ("paper + embedder", "paper", None, True),
     ("pointtrack + embedder", "pointtrack", None, True),
 ]
 METRICS = ("HOTA", "AssA", "DetA", "sMOTSA", "IDS", "IDF1")
@@ -99,7 +98,7 @@ def main(argv=None) -> int:
         gt = {f.stem: km.read_txt(f) for f in sorted((root / "instances_txt").glob("*.txt"))}
         results[seed] = {}
         for name, preset, over, with_emb in ROWS:
-            cfg = load_tracker_config(preset, {"car": over, "pedestrian": over} if over else None)
+            cfg = load_tracker_config(preset, over)
             out = work / f"tracks_seed{seed}" / name.replace(" ", "_").replace(",", "").replace("+", "and")
             associate_dir(dets, out, cfg, images=root / "training" / "image_02" if with_emb else None,
                           embedder=embedder if with_emb else None, progress=False, offline=False)

@@ -233,23 +233,19 @@ ROWS: list[Row] = [
         for cls in ("car", "pedestrian")
     ],
     Row(
-        what="tracking the bundled segmenter's own detections (4 driving sequences x 150 frames, 960x288 per seed; "
-             "run {t} with the tracker before the issue-13 rebuild, not rerun since)",
+        what="tracking the bundled segmenter's own detections (4 driving sequences x 150 frames, 960x288, "
+             "seed 7: never used for choosing; run {t})",
         file="pipeline_tracking.json",
-        motskit="default + embedder: mean HOTA {new:.1f} on seed 7 (never used for choosing); {cho:.1f} on seeds "
-                "5, 6 (used to choose emb_close)",
-        reference="seed 7: geometry only {geo7:.1f}, emb_close 2 {ec7:.1f}, PointTrack rule + embedder {pt7:.1f}; "
-                  "seeds 5, 6: {geo56:.1f}, {ec56:.1f}, {pt56:.1f}",
+        motskit="default + embedder: mean HOTA {de:.1f} (car {dec:.1f}, pedestrian {dep:.1f}); geometry only {dg:.1f}",
+        reference="seed paper's rule + embedder {pa:.1f}; PointTrack's rule + embedder {pt:.1f}",
         fields={
             "t": ("time_utc",),
-            "new": lambda d: _mean_over_seeds(d, [7], "default + embedder"),
-            "cho": lambda d: _mean_over_seeds(d, [5, 6], "default + embedder"),
-            "geo7": lambda d: _mean_over_seeds(d, [7], "default, geometry only"),
-            "ec7": lambda d: _mean_over_seeds(d, [7], "default + embedder, emb_close 2"),
-            "pt7": lambda d: _mean_over_seeds(d, [7], "pointtrack + embedder"),
-            "geo56": lambda d: _mean_over_seeds(d, [5, 6], "default, geometry only"),
-            "ec56": lambda d: _mean_over_seeds(d, [5, 6], "default + embedder, emb_close 2"),
-            "pt56": lambda d: _mean_over_seeds(d, [5, 6], "pointtrack + embedder"),
+            "de": lambda d: _mean_over_seeds(d, [7], "default + embedder"),
+            "dec": lambda d: _mean_over_seeds(d, [7], "default + embedder", "car"),
+            "dep": lambda d: _mean_over_seeds(d, [7], "default + embedder", "pedestrian"),
+            "dg": lambda d: _mean_over_seeds(d, [7], "default, geometry only"),
+            "pa": lambda d: _mean_over_seeds(d, [7], "paper + embedder"),
+            "pt": lambda d: _mean_over_seeds(d, [7], "pointtrack + embedder"),
         },
     ),
     Row(
