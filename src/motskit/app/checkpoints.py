@@ -56,5 +56,5 @@ def synthetic_note(paths: dict, trust: bool = False) -> str | None:
         return None
     return (f"note: the {' and '.join(synth)} weights were trained on synthetic data only (motskit synth); "
             "on real video expect poor masks and ids. For real footage train on KITTI MOTS (`motskit train "
-            "seg`, `motskit train embed`) or convert a published SOLOv2 checkpoint (`motskit convert`), "
-            "then pass --segmenter / --embedder.")
+            "seg`, `motskit train embed`) or fetch a published model (`motskit weights list`, `motskit "
+            "weights get NAME`), then pass --segmenter / --embedder.")
