@@ -241,6 +241,19 @@ def setup_process(cfg, device) -> tuple[int, int, torch.device]:
     return rank, world, device
 
 
+def epoch_loader(dataset, sampler, cfg, epoch: int, collate) -> DataLoader:
+    """This epoch's DataLoader: the DistributedSampler (moved to `epoch`) under DDP, else a
+    RandomSampler seeded by (cfg.seed, epoch), so a resumed run sees the same order."""
+    if sampler is not None:
+        sampler.set_epoch(epoch)
+        s = sampler
+    else:
+        s = RandomSampler(dataset, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
+    return DataLoader(dataset, batch_size=cfg.batch_size, sampler=s, collate_fn=collate,
+                      num_workers=cfg.num_workers, drop_last=True,
+                      generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch + 1))
+
+
 def _atomic_save(obj, path: Path) -> None:
     with atomic_write(path) as tmp:
         torch.save(obj, tmp)
@@ -363,14 +376,7 @@ def train(cfg: TrainSegConfig, data, out, device: str | torch.device = "cpu", re
             dataset.transform = final_tf
             if rank == 0:
                 print(f"epoch {epoch + 1} (iteration {it}) on: augment_final", flush=True)
-        if sampler is not None:
-            sampler.set_epoch(epoch)
-            s = sampler
-        else:
-            s = RandomSampler(dataset, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
-        loader = DataLoader(dataset, batch_size=cfg.batch_size, sampler=s, collate_fn=CollateWithTargets(mcfg),
-                            num_workers=cfg.num_workers, drop_last=True,
-                            generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch + 1))
+        loader = epoch_loader(dataset, sampler, cfg, epoch, CollateWithTargets(mcfg))
         ddp_model.train()
         bar = loader
         if progress and rank == 0:

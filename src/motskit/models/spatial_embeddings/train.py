@@ -25,7 +25,7 @@ import numpy as np
 import torch
 import torch.distributed as dist
 import torch.nn.functional as F
-from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+from torch.utils.data import DistributedSampler
 
 import motskit
 from motskit.config import from_dict, to_dict
@@ -158,12 +158,7 @@ def train(cfg: SETrainConfig, data, out, device="cpu", resume: bool = False, pro
     last: dict = {}
     done, stop = start_epoch, False
     for epoch in range(start_epoch, cfg.epochs):
-        if sampler is not None:
-            sampler.set_epoch(epoch)
-        s = sampler or RandomSampler(dataset, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch))
-        loader = DataLoader(dataset, batch_size=cfg.batch_size, sampler=s, collate_fn=collate,
-                            num_workers=cfg.num_workers, drop_last=True,
-                            generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch + 1))
+        loader = seg_train.epoch_loader(dataset, sampler, cfg, epoch, collate)
         model.train()
         bar = loader
         if progress and rank == 0:
