@@ -105,3 +105,44 @@ def test_video_source_reads_real_video(real_data):
     frames = list(iter_frames(real_data / "videos" / "bikes.mp4", max_frames=3))
     assert [t for t, _ in frames] == [0, 1, 2]
     assert frames[0][1].shape == (272, 640, 3) and frames[0][1].dtype == np.uint8
+
+
+def test_segmenter_substages_are_charged_apart(synth_root, monkeypatch):
+    """A segmenter that times part of its own work (Spatial Embeddings: clustering) gets that
+    part as its own stage, and segmentation is charged the rest only."""
+    import motskit.pipeline as pl
+
+    seq = km.KittiMOTSLayout(synth_root).load_gt("0000")
+    seg = OracleSegmenter(seq)
+    seg.last_substages = {"clustering": 0.125}
+    pipe = MOTSPipeline(seg, Tracker(load_tracker_config("default")))
+    clock = iter([10.0, 10.5, 10.6] * 3)  # start, end of predict, end of association
+    monkeypatch.setattr(pipe.timer, "_now", lambda: next(clock))
+    img = np.zeros((96, 320, 3), np.uint8)
+    for t in range(3):
+        pipe.step(img, t)
+    s = pipe.timer.summary()
+    assert s["segmentation"]["mean_ms"] == pytest.approx(375.0) and s["segmentation"]["n"] == 3
+    assert s["clustering"]["mean_ms"] == pytest.approx(125.0) and s["clustering"]["n"] == 3
+    assert s["association"]["mean_ms"] == pytest.approx(100.0)
+    assert "clustering        125.00" in pl.format_timings(s) and "overall           600.00" in pl.format_timings(s)
+
+
+def test_spatial_embeddings_segmenter_reports_its_clustering_time(monkeypatch):
+    import time as _time
+
+    import torch
+
+    from motskit.models.spatial_embeddings import SEConfig, SESegmenter
+    from tests.models.spatial_embeddings.test_cluster import make_map, rect, unit
+    from tests.models.spatial_embeddings.test_segmenter import FixedMap
+
+    raw = make_map([(rect(2, 12, 2, 20), (unit(10), 7 / 1023), unit(3), 0.97)])
+    seg = SESegmenter(FixedMap(raw), SEConfig(pad_to=None, min_pixel=50))
+    slow = seg.cluster
+    monkeypatch.setattr(seg, "cluster", lambda r: (_time.sleep(0.05), slow(r))[1])
+    pipe = MOTSPipeline(seg, Tracker(load_tracker_config("default")))
+    with torch.no_grad():
+        out = pipe.step(np.zeros((24, 48, 3), np.uint8), 0)
+    assert len(out) == 1 and seg.last_substages["clustering"] >= 0.05
+    assert pipe.timer.summary()["clustering"]["mean_ms"] >= 50.0

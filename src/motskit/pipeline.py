@@ -3,7 +3,8 @@
 `MOTSPipeline.step(image, frame)` is what a robot's loop calls: one BGR frame and its index
 in, the frame's tracks out. The segmenter and the embedder are anything that has the
 methods of the `Segmenter` / `Embedder` protocols below. Every stage is timed (the paper's
-Table 2 rows: segmentation, point clouds, embedding network, association). Running the
+Table 2 rows: segmentation, clustering (Spatial Embeddings), point clouds, embedding network,
+association). Running the
 pipeline over files (sources, outputs, run records) is motskit.app.track's job.
 """
 
@@ -90,16 +91,20 @@ class StageTimer:
     def start(self) -> float:
         return self._now()
 
-    def stop(self, stage: str, t0: float) -> float:
+    def stop(self, stage: str, t0: float, minus: float = 0.0) -> float:
+        """Charge the time since t0 (less `minus` seconds, charged elsewhere) to stage; returns now."""
         t1 = self._now()
-        dt = t1 - t0
+        self.add(stage, t1 - t0 - minus)
+        return t1
+
+    def add(self, stage: str, dt: float) -> None:
+        """Charge dt seconds to stage."""
         if self.keep:
             self.times[stage].append(dt)
         acc = self._sums[stage]
         acc[0] += 1
         acc[1] += dt
         acc[2] += dt * dt
-        return t1
 
     def summary(self) -> dict[str, dict[str, float]]:
         out = {}
@@ -161,11 +166,15 @@ class MOTSPipeline:
         frame's tracks (ids set, disjoint masks) out."""
         t0 = self.timer.start()
         dets = self.segmenter.predict([image_bgr], min_score=self.min_score)[0]
+        # sub-stages a segmenter times itself (Spatial Embeddings: clustering) are charged apart
+        substages = dict(getattr(self.segmenter, "last_substages", None) or {})
         if (dets.height, dets.width) != tuple(image_bgr.shape[:2]):
             raise ValueError(f"frame {frame}: the segmenter's masks are {dets.height}x{dets.width}, the image "
                              f"{image_bgr.shape[0]}x{image_bgr.shape[1]}")
         dets = dets.select(np.isin(dets.classes, (CAR, PEDESTRIAN)) & (dets.scores >= self.min_score))
-        t0 = self.timer.stop("segmentation", t0)
+        t0 = self.timer.stop("segmentation", t0, minus=sum(substages.values()))
+        for name, dt in substages.items():
+            self.timer.add(name, dt)
         if self.embedder is not None and len(dets):
             clouds = self.embedder.point_clouds(image_bgr, dets)
             t0 = self.timer.stop("point_clouds", t0)
@@ -179,7 +188,7 @@ class MOTSPipeline:
 def format_timings(timings: dict) -> str:
     rows = ["stage            mean ms   std ms      n"]
     total = 0.0
-    for k in ("segmentation", "point_clouds", "embedding", "association"):
+    for k in ("segmentation", "clustering", "point_clouds", "embedding", "association"):
         if k in timings:
             v = timings[k]
             total += v["mean_ms"]

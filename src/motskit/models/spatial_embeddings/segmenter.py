@@ -14,6 +14,7 @@ before clustering. Checkpoint: {"kind": "spatial_embeddings", "model": state_dic
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -96,6 +97,9 @@ class SESegmenter:
     def __init__(self, network: BranchedERFNet, config: SEConfig, device="cpu"):
         self.config = config
         self.network = network.to(device).eval()
+        # seconds of the last predict() spent clustering: the pipeline reports it as its own
+        # stage, apart from segmentation (the paper's Table 2)
+        self.last_substages: dict[str, float] = {}
 
     @property
     def classes(self) -> tuple[str, ...]:
@@ -126,8 +130,13 @@ class SESegmenter:
         was = self.network.training
         self.network.eval()
         try:
-            return [instances_to_detections(self.cluster(r), self.classes, min_score, disjoint)
-                    for r in self.raw(images_bgr)]
+            raws = self.raw(images_bgr)
+            if self.device.type == "cuda":
+                torch.cuda.synchronize(self.device)  # the network's queued work is not clustering
+            t0 = time.perf_counter()
+            clustered = [self.cluster(r) for r in raws]
+            self.last_substages = {"clustering": time.perf_counter() - t0}
+            return [instances_to_detections(c, self.classes, min_score, disjoint) for c in clustered]
         finally:
             self.network.train(was)
 
