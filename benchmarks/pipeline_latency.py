@@ -10,7 +10,10 @@ trained one). The tracking stages (point clouds, embedding network, association)
 sequence's ground-truth masks, so they see realistic object counts whatever the segmenter
 finds. The numpy per-object point-cloud reference (PointTrack's way) is timed on the same
 masks in the same run. The paper's column is its V100 figure; ratios are paper / motskit. Writes
-the result with the run record of benchmarks/_harness.py (command, commit, load, CPU).
+the result with the run record of benchmarks/_harness.py (command, commit, load at the start and
+the end, CPU); per stage the mean, standard deviation, median and minimum over the frames (the
+stages run in sequence on each frame, as in the pipeline, so they are not interleaved A/B
+timings; the numpy reference runs after the stages on every frame).
 """
 
 from __future__ import annotations
@@ -98,25 +101,35 @@ def main() -> None:
             point_clouds_ref(img, bitmaps, det.classes, embedder.points, rng=np.random.default_rng(t))
             ref_ms.append((time.perf_counter() - r0) * 1000)
     s = timer.summary()
+    for k, v in timer.times.items():  # medians and minima next to the means (StageTimer keeps the samples)
+        st = H.stats([1000.0 * t for t in v])
+        s[k].update(median_ms=st["median"], min_ms=st["min"])
+    ref = H.stats(ref_ms)
     rows = []
     print(f"per-frame latency, {args.frames} frames 1242x375, {np.mean(n_obj):.1f} objects/frame (max {max(n_obj)}), "
           f"device {dev}, points {embedder.points.n_fg}+{embedder.points.n_env}, torch threads {torch.get_num_threads()}")
-    print(f"{'stage':<16}{'motskit ms':>14}{'paper V100 ms':>16}{'paper/motskit':>15}")
-    tot = 0.0
+    print(f"{'stage':<16}{'motskit mean ms':>18}{'median':>9}{'min':>9}{'paper V100 ms':>16}{'paper/motskit':>15}")
+    tot = tot_med = 0.0
     for k, (p_mean, p_std) in PAPER_V100_MS.items():
-        m, sd = s[k]["mean_ms"], s[k]["std_ms"]
+        m, sd, med, mn = s[k]["mean_ms"], s[k]["std_ms"], s[k]["median_ms"], s[k]["min_ms"]
         tot += m
-        rows.append({"stage": k, "mean_ms": m, "std_ms": sd, "paper_ms": p_mean, "paper_std_ms": p_std})
-        print(f"{k:<16}{m:>8.1f} ±{sd:>5.1f}{p_mean:>10} ±{p_std:>3}{p_mean / m:>14.2f}x")
-    print(f"{'overall':<16}{tot:>14.1f}{92:>16}{92 / tot:>14.2f}x")
+        tot_med += med
+        rows.append({"stage": k, "mean_ms": m, "std_ms": sd, "median_ms": med, "min_ms": mn, "n": s[k]["n"],
+                     "paper_ms": p_mean, "paper_std_ms": p_std})
+        print(f"{k:<16}{m:>10.1f} ±{sd:>5.1f}{med:>9.1f}{mn:>9.1f}{p_mean:>10} ±{p_std:>3}{p_mean / m:>14.2f}x")
+    print(f"{'overall':<16}{tot:>18.1f}{tot_med:>9.1f}{'':>9}{92:>16}{92 / tot:>14.2f}x")
     print(f"{'tracking only':<16}{tot - s['segmentation']['mean_ms']:>14.1f}{24:>16}"
           f"{24 / (tot - s['segmentation']['mean_ms']):>14.2f}x")
     pc = s["point_clouds"]["mean_ms"]
-    print(f"point clouds: numpy per-object reference {np.mean(ref_ms):.1f} ms vs batched torch {pc:.1f} ms "
-          f"= {np.mean(ref_ms) / pc:.1f}x")
+    pc_med = s["point_clouds"]["median_ms"]
+    print(f"point clouds: numpy per-object reference (whole frames, as PointTrack) mean {ref['mean']:.1f} / median "
+          f"{ref['median']:.1f} ms vs the embedder's batched torch step mean {pc:.1f} / median {pc_med:.1f} ms "
+          f"= {ref['mean'] / pc:.1f}x (medians {ref['median'] / pc_med:.1f}x)")
+    print(f"load average {run['machine']['load_average']} at the start, {H.load_average()} at the end")
     out = {"device": dev, "frames": args.frames, "objects_mean": float(np.mean(n_obj)), "stages": rows,
-           "overall_ms": tot, "numpy_pointcloud_ref_ms": float(np.mean(ref_ms)),
-           "segmenter": args.segmenter, "points": [embedder.points.n_fg, embedder.points.n_env]}
+           "overall_ms": tot, "overall_median_ms": tot_med, "numpy_pointcloud_ref_ms": ref["mean"],
+           "numpy_pointcloud_ref": ref, "segmenter": args.segmenter,
+           "points": [embedder.points.n_fg, embedder.points.n_env], "threads": torch.get_num_threads()}
     p = H.write_result(Path(args.json).stem, rows, run, out_dir=Path(args.json).parent, extra=out)
     print(f"wrote {p}")
 

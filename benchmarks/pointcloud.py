@@ -24,7 +24,9 @@ Two ratios per case, all variants timed in the same interleaved rounds (benchmar
   Also timed: torch reading the masks from the RLEs without decoding (RLEMasks; detections
   without bitmaps).
 The numpy kernel reference is checked to give the same features as `point_clouds_ref` for the
-same ranks before timing. Ratios are of the minima (and of the medians) over the rounds.
+same ranks before timing. Ratios are of the minima (and of the medians) over the rounds, of
+wall time and of process CPU time (1 thread on both sides; on a shared machine the CPU-time
+ratio is the one the other processes disturb least).
 With --data: GT frames of a KITTI MOTS root as the pipeline benchmark sees them (RLE-only
 detections, ~20 objects) at the CPU default counts (see `frames_case`). The last line is
 `kernel ratio: <x>x, system ratio: <y>x` for --objects at 1000+500 on the CPU.
@@ -173,12 +175,63 @@ def compare(img, masks, classes, cfg: PointCloudConfig, repeats: int, dev=torch.
     return H.interleaved(runs, repeats=repeats, warmup=2, device=dev)
 
 
+def kernel_breakdown(img, masks, classes, cfg: PointCloudConfig, repeats: int) -> dict:
+    """Where the torch kernel's time goes (CPU time, 1 thread): the box statistics (counts and
+    centres of mass from the tight boxes), the acceptance sampler, and the rest (colour, offset
+    and category features, host geometry, box codes), each call of the kernel (given boxes)
+    following a call of the numpy kernel reference, as in the interleaved comparison (so the
+    caches are as cold as there). Measured by wrapping the kernel's two internal steps; the
+    wrappers are removed afterwards. -> medians and minima in ms."""
+    import time
+
+    import motskit.models.pointtrack.pointcloud as pcm
+
+    acc = {"box_stats": 0.0, "sampler": 0.0}
+    real = {"box_stats": pcm._Bitmaps.box_stats, "sampler": pcm._accept_sample}
+
+    def wrap(name):
+        def f(*a, **kw):
+            c0 = time.process_time()
+            try:
+                return real[name](*a, **kw)
+            finally:
+                acc[name] += time.process_time() - c0
+        return f
+
+    boxes_np = mk.rle_boxes(mk.encode(masks)).astype(np.int64)
+    it, mt, ct, bt = (torch.from_numpy(a) for a in (img, masks, classes, boxes_np))
+    g, rng = torch.Generator().manual_seed(0), np.random.default_rng(0)
+    out = {k: [] for k in ("total", "box_stats", "sampler", "features_and_host", "numpy_kernel_reference")}
+    pcm._Bitmaps.box_stats, pcm._accept_sample = wrap("box_stats"), wrap("sampler")
+    try:
+        for i in range(repeats + 1):
+            c0 = time.process_time()
+            numpy_with_boxes(img, masks, classes, boxes_np, cfg, rng=rng)
+            c1 = time.process_time()
+            acc.update(box_stats=0.0, sampler=0.0)
+            build_point_clouds(it, mt, ct, cfg, g, boxes=bt)
+            c2 = time.process_time()
+            if i:  # the first round warms up
+                out["numpy_kernel_reference"].append(c1 - c0)
+                out["total"].append(c2 - c1)
+                out["box_stats"].append(acc["box_stats"])
+                out["sampler"].append(acc["sampler"])
+                out["features_and_host"].append(c2 - c1 - acc["box_stats"] - acc["sampler"])
+    finally:
+        pcm._Bitmaps.box_stats, pcm._accept_sample = real["box_stats"], real["sampler"]
+    return {k: {"median_ms": 1e3 * float(np.median(v)), "min_ms": 1e3 * float(np.min(v))} for k, v in out.items()}
+
+
 def case_row(n, cfg, masks, t) -> dict:
     s = t.summary()
 
     def pair(num, den):
         return {"numpy_ms": s[num]["wall_ms"], "torch_ms": s[den]["wall_ms"],
-                "ratio_min": t.ratio(num, den, "min"), "ratio_median": t.ratio(num, den, "median")}
+                "ratio_min": t.ratio(num, den, "min"), "ratio_median": t.ratio(num, den, "median"),
+                # process CPU time (1 thread on both sides): less sensitive to the other processes'
+                # preemption than wall time on a shared machine
+                "numpy_cpu_ms": s[num]["cpu_ms"], "torch_cpu_ms": s[den]["cpu_ms"],
+                "ratio_cpu_min": t.ratio(num, den, "min", "cpu"), "ratio_cpu_median": t.ratio(num, den, "median", "cpu")}
 
     return {"objects": n, "points": [cfg.n_fg, cfg.n_env], "mask_pixels": int(masks.sum()),
             "kernel": pair("numpy, given boxes", "torch, given boxes"),
@@ -265,6 +318,9 @@ def main() -> None:
             gpu.append({"objects": n, "points": [cfg.n_fg, cfg.n_env], "device": torch.cuda.get_device_name(0),
                         "timings_ms": t.summary()})
 
+    img, masks, classes = big
+    breakdown = kernel_breakdown(img, masks, classes, paper, args.repeats)
+
     net_rows = {}
     if not args.no_network:  # embedding network forward for the --objects objects (per-class model, eval mode)
         img, masks, classes = big
@@ -280,13 +336,14 @@ def main() -> None:
     m = run["machine"]
     print(f"1242x375 frames, torch threads {args.threads}, {m['cpu_model']}, {m['cpus']} CPUs, "
           f"load average {m['load_average']} at the start")
-    hdr = ["objects", "points", "mask px", "numpy, boxes ms", "torch, boxes ms", "kernel ratio",
+    hdr = ["objects", "points", "mask px", "numpy, boxes ms", "torch, boxes ms", "kernel ratio", "kernel ratio, CPU",
            "numpy, whole frames ms", "torch, RLE boxes ms", "system ratio", "torch, boxes from masks ms",
            "torch, RLEs only ms"]
     print("minima over interleaved rounds (ratios: of the minima; of the medians in brackets)")
     print(H.table(hdr, [[r["objects"], f"{r['points'][0]}+{r['points'][1]}", r["mask_pixels"],
                          r["kernel"]["numpy_ms"]["min"], r["kernel"]["torch_ms"]["min"],
                          f"{r['kernel']['ratio_min']:.1f}x ({r['kernel']['ratio_median']:.1f}x)",
+                         f"{r['kernel']['ratio_cpu_min']:.1f}x ({r['kernel']['ratio_cpu_median']:.1f}x)",
                          r["system"]["numpy_ms"]["min"], r["system"]["torch_ms"]["min"],
                          f"{r['system']['ratio_min']:.1f}x ({r['system']['ratio_median']:.1f}x)",
                          r["torch_boxes_from_masks_ms"]["min"], r["torch_rles_only_ms"]["min"]] for r in rows]))
@@ -304,12 +361,15 @@ def main() -> None:
               f"per-frame medians: numpy reference {ref:.2f} ms (+ RLE decode {dec:.2f} ms); torch on the "
               f"bitmaps {rb:.2f} ms ({ref / rb:.1f}x); torch on the RLEs, no decode, {ro:.2f} ms "
               f"({(ref + dec) / ro:.1f}x against reference + decode)")
+    print(f"torch kernel, {args.objects} objects, {paper.n_fg}+{paper.n_env} points, CPU time medians (each after a "
+          f"numpy kernel call): " + ", ".join(f"{k} {v['median_ms']:.2f} ms" for k, v in breakdown.items()))
     if net_rows:
         print(f"embedding network, {args.objects} objects (min ms): "
               + ", ".join(f"{k} {v['min']:.1f}" for k, v in net_rows.items()))
     head = rows[0]
     p = H.write_result(Path(args.json).stem, rows, run, out_dir=Path(args.json).parent,
                        extra={"kernel_ratio": head["kernel"]["ratio_min"], "system_ratio": head["system"]["ratio_min"],
+                              "kernel_ratio_cpu": head["kernel"]["ratio_cpu_min"], "kernel_breakdown_cpu": breakdown,
                               "gt_frames": frames, "gpu": gpu, "network_ms": net_rows, "threads": args.threads})
     print(f"wrote {p}")
     print(f"kernel ratio: {head['kernel']['ratio_min']:.1f}x, system ratio: {head['system']['ratio_min']:.1f}x")

@@ -131,14 +131,16 @@ ROWS: list[Row] = [
         what="point clouds, {objects} objects, {fg}+{env} points, 1242x375 (load {load:.1f})",
         file="pointcloud.json",
         motskit="kernel {k:.2f} ms; whole step (boxes from the RLEs) {s:.2f} ms",
-        reference="numpy per object, same boxes {kr:.1f} ms: kernel ratio {kx:.1f}x (median {kxm:.1f}x); scanning "
+        reference="numpy per object, same boxes {kr:.1f} ms: kernel ratio {kx:.1f}x (median {kxm:.1f}x; CPU time "
+                  "{kc:.1f}x, median {kcm:.1f}x); scanning "
                   "whole frames (as PointTrack) {sr:.1f} ms: system ratio {sx:.1f}x (median {sxm:.1f}x); masks only on "
-                  "both sides {mx:.1f}x (minima of {rounds} interleaved rounds)",
+                  "both sides {mx:.1f}x (minima of {rounds} interleaved rounds, 1 thread)",
         fields={
             "objects": ("rows", 0, "objects"), "fg": ("rows", 0, "points", 0), "env": ("rows", 0, "points", 1),
             "load": ("run", "machine", "load_average", 0),
             "k": ("rows", 0, "kernel", "torch_ms", "min"), "kr": ("rows", 0, "kernel", "numpy_ms", "min"),
             "kx": ("rows", 0, "kernel", "ratio_min"), "kxm": ("rows", 0, "kernel", "ratio_median"),
+            "kc": ("rows", 0, "kernel", "ratio_cpu_min"), "kcm": ("rows", 0, "kernel", "ratio_cpu_median"),
             "s": ("rows", 0, "system", "torch_ms", "min"), "sr": ("rows", 0, "system", "numpy_ms", "min"),
             "sx": ("rows", 0, "system", "ratio_min"), "sxm": ("rows", 0, "system", "ratio_median"),
             "mx": ("rows", 0, "masks_only", "ratio_min"), "rounds": ("run", "config", "repeats"),
@@ -148,11 +150,12 @@ ROWS: list[Row] = [
         what="point clouds, {objects} objects, {fg}+{env} points (CPU default)",
         file="pointcloud.json",
         motskit="kernel {k:.2f} ms; whole step {s:.2f} ms",
-        reference="numpy, same boxes {kr:.1f} ms ({kx:.1f}x); whole frames {sr:.1f} ms ({sx:.1f}x)",
+        reference="numpy, same boxes {kr:.1f} ms: kernel ratio {kx:.1f}x (CPU time {kc:.1f}x); whole frames {sr:.1f} ms: "
+                  "system ratio {sx:.1f}x",
         fields={
             "objects": ("rows", 1, "objects"), "fg": ("rows", 1, "points", 0), "env": ("rows", 1, "points", 1),
             "k": ("rows", 1, "kernel", "torch_ms", "min"), "kr": ("rows", 1, "kernel", "numpy_ms", "min"),
-            "kx": ("rows", 1, "kernel", "ratio_min"),
+            "kx": ("rows", 1, "kernel", "ratio_min"), "kc": ("rows", 1, "kernel", "ratio_cpu_min"),
             "s": ("rows", 1, "system", "torch_ms", "min"), "sr": ("rows", 1, "system", "numpy_ms", "min"),
             "sx": ("rows", 1, "system", "ratio_min"),
         },
@@ -161,14 +164,20 @@ ROWS: list[Row] = [
         what="per frame, R34-light (random init) + 128+64-point embedder + default tracker, {obj:.1f} GT objects",
         file="pipeline_latency.json",
         motskit="{total:.0f} ms: seg {seg:.0f}, point clouds {pc:.1f}, embedding {emb:.1f}, association {asc:.1f} "
-                "(means of {frames} frames)",
+                "(means of {frames} frames; medians {seg_m:.0f}, {pc_m:.1f}, {emb_m:.1f}, {asc_m:.1f}; torch threads {threads}, "
+                "load {load:.1f})",
         reference="paper, V100: {p_total} ms ({p_seg} + {p_pc} + {p_emb} + {p_asc})",
         fields={
             "obj": ("objects_mean",), "total": ("overall_ms",), "frames": ("frames",),
+            "threads": ("threads",), "load": ("run", "machine", "load_average", 0),
             "seg": ("stages", Pick("stage", "segmentation"), "mean_ms"),
             "pc": ("stages", Pick("stage", "point_clouds"), "mean_ms"),
             "emb": ("stages", Pick("stage", "embedding"), "mean_ms"),
             "asc": ("stages", Pick("stage", "association"), "mean_ms"),
+            "seg_m": ("stages", Pick("stage", "segmentation"), "median_ms"),
+            "pc_m": ("stages", Pick("stage", "point_clouds"), "median_ms"),
+            "emb_m": ("stages", Pick("stage", "embedding"), "median_ms"),
+            "asc_m": ("stages", Pick("stage", "association"), "median_ms"),
             "p_seg": ("stages", Pick("stage", "segmentation"), "paper_ms"),
             "p_pc": ("stages", Pick("stage", "point_clouds"), "paper_ms"),
             "p_emb": ("stages", Pick("stage", "embedding"), "paper_ms"),
