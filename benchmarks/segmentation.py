@@ -12,16 +12,37 @@ minimum and median of wall and CPU time):
         of the same network with the category bias raised so every local maximum passes the
         score threshold (the nms_pre=500 / max_per_img=100 worst case; random-init weights
         would otherwise leave nothing to post-process). Timed twice in the same rounds: the
-        current code (upsampling only inside each kept mask's window) and the previous one
-        (full-frame upsampling of every mask, `_upsample_masks(...) > thr`); the masks of the
-        two are checked to be identical.
+        current code (`decode_single`: chunked candidate maps, same-label Matrix NMS products,
+        final masks by chunk or inside each kept mask's window) and the reference
+        (`decode_single_reference`: the plain steps with full-frame upsampling of every mask,
+        as before; JSON keys "post_full_frame"); masks and scores are checked identical.
   total pre + net + post (sums of the minima).
 Weights are random (latency does not depend on their values). Other processes share the
-CPU: compare the rows of one run (ratios), not runs of different days. mmdetection is not
-run here (not installed in this project's environment).
+CPU: compare the rows of one run (ratios), not runs of different days.
 
     python benchmarks/segmentation.py [--models r18_light r34_light r50] [--iters 5]
         [--threads 2] [--json benchmarks/results/segmentation_cpu.json]
+
+mmdetection as the reference (--mmdet DIR; instead of the above). mmdet is never imported by
+motskit nor needed by its tests; install it apart, with no dependencies resolved:
+
+    pip install --target /tmp/mmdet_site --no-deps mmdet==3.3.0 mmengine==0.10.7 mmcv-lite==2.1.0 \
+        addict yapf platformdirs termcolor terminaltables rich matplotlib pyparsing cycler \
+        python-dateutil kiwisolver fonttools shapely six
+    # mmcv-lite has no compiled ops; SOLOv2 without DCN needs none, so a stub lets mmcv import:
+    printf 'def __getattr__(name):\n    if name.startswith("__"):\n        raise AttributeError(name)\n    def _missing(*a, **k):\n        raise RuntimeError("mmcv._ext." + name + ": not installed (mmcv-lite stub)")\n    return _missing\n' > /tmp/mmdet_site/mmcv/_ext.py
+    python benchmarks/segmentation.py --mmdet /tmp/mmdet_site --models r18_light r50 --threads 1 \
+        --iters 5 --json benchmarks/results/segmentation_mmdet.json
+
+(torch, numpy and OpenCV come from this environment.) Per model: mmdet's own SOLOv2 config
+(configs/solov2/..., from mmdet's .mim copy) with a `--mmdet-classes` (2: car, pedestrian)
+head, random init with --seed and the category bias raised to 2.0 (as above), its state dict
+saved as an mmdet checkpoint and converted by `motskit convert --from mmdet`; both models run
+the same random 1242x375 frame: masks (count, labels, differing pixels, score difference)
+compared, then timed interleaved end to end (image in, masks out: mmdet's
+`inference_detector` with its test pipeline; motskit's `predict(disjoint=False)`, and the same
+with the reference post-processing) and the post-processing alone on each side's network
+outputs (mmdet's `predict_by_feat`; motskit's `postprocess` and its reference).
 """
 
 from __future__ import annotations
@@ -44,13 +65,9 @@ FRAME_W, FRAME_H = 1242, 375
 
 
 def _full_frame_post(out, metas, cfg):
-    """The post-processing as it was before the windowed upsampling (the reference)."""
-    real = pp._binary_masks_windowed
-    pp._binary_masks_windowed = lambda soft, meta, thr: pp._upsample_masks(soft, meta) > thr
-    try:
-        return postprocess(out.cate_preds, out.kernel_preds, out.mask_feats, metas, cfg)
-    finally:
-        pp._binary_masks_windowed = real
+    """The reference post-processing (`decode_single_reference`: the spec's steps as written,
+    full-frame upsampling of every kept mask), which the current code must equal."""
+    return postprocess(out.cate_preds, out.kernel_preds, out.mask_feats, metas, cfg, reference=True)
 
 
 def _ms(t, name):
@@ -151,6 +168,177 @@ def bench_bundled_post(args, tmp: Path) -> dict:
             "load": [t.load_before, t.load_after]}
 
 
+# ---------------------------------------------------------------------------------------------
+# mmdetection as the reference (optional; --mmdet DIR)
+
+MMDET_CONFIGS = {"r18_light": "solov2-light_r18_fpn_ms-3x_coco.py", "r34_light": "solov2-light_r34_fpn_ms-3x_coco.py",
+                 "r50_light": "solov2-light_r50_fpn_ms-3x_coco.py", "r50": "solov2_r50_fpn_1x_coco.py"}
+
+
+def _import_mmdet(site: str):
+    """mmdet 3.x from a separate folder (pip install --target SITE --no-deps ...); never a
+    dependency of motskit."""
+    sys.path.insert(0, str(Path(site).resolve()))
+    import logging
+
+    import mmcv
+    import mmdet
+    import mmengine
+    from mmengine.logging import MMLogger
+    from mmdet.utils import register_all_modules
+
+    register_all_modules()
+    MMLogger.get_current_instance().setLevel(logging.ERROR)
+    return {"mmdet": mmdet.__version__, "mmengine": mmengine.__version__, "mmcv": mmcv.__version__,
+            "path": str(Path(mmdet.__file__).parent)}
+
+
+def _build_mmdet(name: str, seed: int, num_classes: int):
+    """mmdet's own SOLOv2 config for `name` (its .mim copy), random init with `seed`, the
+    category bias raised to 2.0 (as bench_model does: every local maximum passes the score
+    threshold, the nms_pre / max_per_img worst case); its test pipeline without annotations."""
+    from mmengine.config import Config
+    from mmengine.dataset import Compose
+    import mmdet
+    from mmdet.registry import MODELS
+
+    path = Path(mmdet.__file__).parent / ".mim" / "configs" / "solov2" / MMDET_CONFIGS[name]
+    cfg = Config.fromfile(str(path))
+    cfg.model.backbone.init_cfg = None  # no ImageNet download: random init
+    cfg.model.mask_head.num_classes = num_classes
+    torch.manual_seed(seed)
+    model = MODELS.build(cfg.model)
+    model.init_weights()
+    model.cfg = cfg
+    model.eval()
+    with torch.no_grad():
+        model.mask_head.conv_cls.bias.fill_(2.0)
+    steps = [dict(s) for s in cfg.test_dataloader.dataset.pipeline if s["type"] != "LoadAnnotations"]
+    steps[0] = dict(type="mmdet.LoadImageFromNDArray")
+    return model, Compose(steps), str(path)
+
+
+def _convert_with_cli(mm_model, tmp: Path, name: str):
+    """Save mmdet's state dict as an mmdet checkpoint and convert it with `motskit convert --from mmdet`."""
+    import subprocess
+
+    from motskit.models.solov2.checkpoint import load_segmenter
+
+    src, dst = tmp / f"{name}_mmdet.pth", tmp / f"{name}_motskit.pt"
+    torch.save({"state_dict": mm_model.state_dict(), "meta": {"mmdet_version": "3.3.0"}}, src)
+    cmd = [str(Path(sys.executable).with_name("motskit")), "convert", "--from", "mmdet", "--out", str(dst), str(src)]
+    subprocess.run(cmd, check=True, capture_output=True)
+    return load_segmenter(dst, "cpu").eval(), cmd
+
+
+def _compare(mm_res, det) -> dict:
+    """mmdet's DetDataSample vs motskit's Detections (disjoint=False): same count, labels
+    (mmdet 0-based -> KITTI ids 1, 2), masks, scores."""
+    pi = mm_res.pred_instances
+    a = pi.masks.cpu().numpy().astype(bool)
+    b = det.get_bitmaps() if len(det) else np.zeros((0, *a.shape[1:]), bool)
+    out = {"masks_mmdet": int(len(a)), "masks_motskit": int(len(b))}
+    if a.shape == b.shape:
+        diff = a != b
+        out.update(differing_pixels=int(diff.sum()), masks_with_differences=int(diff.reshape(len(a), -1).any(1).sum()),
+                   labels_equal=bool(np.array_equal(pi.labels.cpu().numpy() + 1, det.classes)),
+                   score_max_abs_diff=float(np.abs(pi.scores.cpu().numpy() - det.scores).max()) if len(a) else 0.0)
+    out["identical_masks"] = bool(a.shape == b.shape and out.get("differing_pixels") == 0)
+    return out
+
+
+def bench_mmdet(name: str, args, tmp: Path) -> dict:
+    """One model: mmdet vs motskit (converted from the same weights) end to end and
+    post-processing alone, interleaved, 1 frame 1242x375, CPU."""
+    from mmdet.apis import inference_detector
+
+    from motskit.models.solov2.postprocess import postprocess as post
+
+    mm, pipe, cfg_path = _build_mmdet(name, args.seed, args.mmdet_classes)
+    ms, cmd = _convert_with_cli(mm, tmp, name)
+    cfg = ms.config
+    frame = np.random.default_rng(args.seed).integers(0, 256, (FRAME_H, FRAME_W, 3), dtype=np.uint8)
+    res = {"model": name, "mmdet_config": Path(cfg_path).name, "num_classes": args.mmdet_classes,
+           "convert_command": [Path(c).name if i == 0 else c for i, c in enumerate(cmd)],
+           "params_M": sum(p.numel() for p in ms.parameters()) / 1e6}
+    with torch.no_grad():
+        mm_res = inference_detector(mm, frame, test_pipeline=pipe)
+        det = ms.predict(frame, disjoint=False)[0]
+        res["compare"] = _compare(mm_res, det)
+        batch, metas = ms.preprocess(frame)
+        ref = post(*ms(batch), metas, cfg, disjoint=False, reference=True)[0]
+        res["compare_reference_post"] = {
+            "identical": bool(len(ref) == len(det) and np.array_equal(ref.get_bitmaps(), det.get_bitmaps())
+                              and np.array_equal(ref.scores, det.scores) and np.array_equal(ref.classes, det.classes))}
+
+        def motskit_ref():
+            b, m = ms.preprocess(frame)
+            return post(*ms(b), m, cfg, disjoint=False, reference=True)
+
+        e2e = {"mmdet": lambda: inference_detector(mm, frame, test_pipeline=pipe),
+               "motskit": lambda: ms.predict(frame, disjoint=False),
+               "motskit, reference post-processing": motskit_ref}
+        t = H.interleaved(e2e, args.iters, args.warmup)
+        res["end_to_end"] = t.summary()
+        res["end_to_end_load"] = [t.load_before, t.load_after]
+        res["speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit")
+        res["speedup_vs_mmdet_median"] = t.ratio("mmdet", "motskit", "median")
+        res["reference_post_speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit, reference post-processing")
+
+        # post-processing alone, on each side's own network outputs for the same frame
+        data = pipe(dict(img=frame, img_id=0))
+        data = mm.data_preprocessor({"inputs": [data["inputs"]], "data_samples": [data["data_samples"]]}, False)
+        mm_metas = [s.metainfo for s in data["data_samples"]]
+        kern, cls_, feats = mm.mask_head(mm.extract_feat(data["inputs"]))
+        out = ms(batch)
+        res["net_outputs_max_abs_diff"] = max(float((a - b).abs().max()) for a, b in zip(
+            [*out.cate_preds, *out.kernel_preds, out.mask_feats], [*cls_, *kern, feats]))
+        posts = {"mmdet": lambda: mm.mask_head.predict_by_feat(kern, list(cls_), feats, batch_img_metas=mm_metas),
+                 "motskit": lambda: post(*out, metas, cfg, disjoint=False),
+                 "motskit, reference": lambda: post(*out, metas, cfg, disjoint=False, reference=True)}
+        t = H.interleaved(posts, args.iters, args.warmup)
+        res["post"] = t.summary()
+        res["post_load"] = [t.load_before, t.load_after]
+        res["post_speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit")
+        res["post_speedup_vs_mmdet_median"] = t.ratio("mmdet", "motskit", "median")
+        res["post_speedup_vs_reference_min"] = t.ratio("motskit, reference", "motskit")
+    return res
+
+
+def run_mmdet(args) -> int:
+    versions = _import_mmdet(args.mmdet)
+    run = H.record(args, seed=args.seed, mmdet=versions)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.models:
+            print(f"[mmdet vs motskit] {name} ...", file=sys.stderr, flush=True)
+            rows.append(bench_mmdet(name, args, Path(tmp)))
+
+    def ms_(r, part, k, q="min"):
+        return r[part][k]["wall_ms"][q]
+
+    m = run["machine"]
+    print(f"SOLOv2, mmdet {versions['mmdet']} vs motskit, same weights, one {FRAME_W}x{FRAME_H} frame, ms: min / median "
+          f"over {args.iters} interleaved rounds, {args.threads} thread(s), {m['cpu_model']}, load {m['load_average']}")
+    print(H.table(["model", "masks", "same masks", "e2e mmdet", "e2e motskit", "speed-up", "e2e motskit, ref. post",
+                   "post mmdet", "post motskit", "post speed-up"],
+                  [[r["model"], r["compare"]["masks_motskit"], r["compare"]["identical_masks"],
+                    f"{ms_(r, 'end_to_end', 'mmdet'):.0f} / {ms_(r, 'end_to_end', 'mmdet', 'median'):.0f}",
+                    f"{ms_(r, 'end_to_end', 'motskit'):.0f} / {ms_(r, 'end_to_end', 'motskit', 'median'):.0f}",
+                    f"{r['speedup_vs_mmdet_min']:.2f}x / {r['speedup_vs_mmdet_median']:.2f}x",
+                    f"{ms_(r, 'end_to_end', 'motskit, reference post-processing'):.0f}",
+                    f"{ms_(r, 'post', 'mmdet'):.0f} / {ms_(r, 'post', 'mmdet', 'median'):.0f}",
+                    f"{ms_(r, 'post', 'motskit'):.0f} / {ms_(r, 'post', 'motskit', 'median'):.0f}",
+                    f"{r['post_speedup_vs_mmdet_min']:.2f}x"] for r in rows]))
+    for r in rows:
+        print(f"{r['model']}: {r['compare']}; motskit fast vs reference post identical: "
+              f"{r['compare_reference_post']['identical']}; network outputs max |diff| {r['net_outputs_max_abs_diff']:.2e}")
+    if args.json:
+        out = Path(args.json)
+        print(f"wrote {H.write_result(out.stem, rows, run, out_dir=out.parent, extra={'frame': [FRAME_W, FRAME_H]})}")
+    return 0 if all(r["compare"]["identical_masks"] and r["compare_reference_post"]["identical"] for r in rows) else 1
+
+
 def fmt(t: dict | None) -> str:
     return "-" if t is None else f"{t['wall_ms']['min']:.0f} (median {t['wall_ms']['median']:.0f})"
 
@@ -167,8 +355,13 @@ def main(argv=None) -> int:
     p.add_argument("--bundled", default="src/motskit/weights/solov2_tiny_synth.pt",
                    help="checkpoint for the realistic post-processing case ('' to skip)")
     p.add_argument("--bundled-frames", type=int, default=4)
+    p.add_argument("--mmdet", default=None, metavar="DIR",
+                   help="run the mmdetection comparison instead, with mmdet 3.x installed in DIR (see the module help)")
+    p.add_argument("--mmdet-classes", type=int, default=2, help="head classes of both models in the mmdet comparison")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
+    if args.mmdet:
+        return run_mmdet(args)
     run = H.record(args, seed=args.seed)
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     rows = []

@@ -12,6 +12,23 @@ from __future__ import annotations
 import torch
 
 
+def _same_label_intersections(flat: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """(N, N) pixel intersections of binary masks (N, HW) float, computed only between masks of
+    the same label (one product per label; the other entries are 0, and the decay ignores them
+    anyway). Counts of 0/1 products are integers below 2**24, exact in float32 whatever the
+    summation order, so this equals `flat @ flat.T` on every same-label pair."""
+    n = flat.shape[0]
+    uniq = torch.unique(labels)
+    if uniq.numel() <= 1:
+        return flat @ flat.T
+    inter = flat.new_zeros((n, n))
+    for lab in uniq:
+        g = torch.nonzero(labels == lab, as_tuple=True)[0]
+        fg = flat[g]
+        inter[g[:, None], g[None, :]] = fg @ fg.T
+    return inter
+
+
 def matrix_nms_decay(masks: torch.Tensor, labels: torch.Tensor, areas: torch.Tensor | None = None,
                      kernel: str = "gaussian", sigma: float = 2.0) -> torch.Tensor:
     """Decay factors in (0, 1] for N masks already sorted by descending score.
@@ -26,7 +43,7 @@ def matrix_nms_decay(masks: torch.Tensor, labels: torch.Tensor, areas: torch.Ten
     if areas is None:
         areas = flat.sum(1)
     areas = areas.float()
-    inter = flat @ flat.T
+    inter = _same_label_intersections(flat, labels)
     union = areas[:, None] + areas[None, :] - inter
     iou = (inter / union.clamp(min=1e-6)).triu(diagonal=1)
     same = (labels[:, None] == labels[None, :]).triu(diagonal=1)

@@ -48,6 +48,23 @@ def _upsample_masks(soft: torch.Tensor, meta: dict, chunk: int = 16) -> torch.Te
     return torch.cat(out) if out else soft.new_zeros((0, *meta["ori_shape"]))
 
 
+def _binary_masks_full(soft: torch.Tensor, meta: dict, thr: float, out: torch.Tensor | None = None,
+                       chunk: int = 8) -> torch.Tensor:
+    """`_upsample_masks(soft, meta) > thr` with the same two resizes per chunk of masks, each
+    chunk's threshold written straight into the bool output: no full-size float copy of all
+    masks (`torch.cat`) and a chunk's float maps stay small enough to be cache-resident."""
+    ph, pw = (int(v) for v in meta["pad_shape"])
+    ih, iw = (int(v) for v in meta["img_shape"])
+    size = tuple(int(v) for v in meta["ori_shape"])
+    if out is None:
+        out = torch.empty((soft.shape[0], *size), dtype=torch.bool, device=soft.device)
+    for i in range(0, soft.shape[0], chunk):
+        m = F.interpolate(soft[None, i:i + chunk], size=(ph, pw), mode="bilinear", align_corners=False)
+        m = F.interpolate(m[:, :, :ih, :iw], size=size, mode="bilinear", align_corners=False)[0]
+        torch.gt(m, thr, out=out[i:i + chunk])
+    return out
+
+
 def _lin(x: torch.Tensor, size: int) -> torch.Tensor:
     """(B, L) -> (B, size): 1-d linear interpolation along the last dim (align_corners False)."""
     return F.interpolate(x[None], size=size, mode="linear", align_corners=False)[0]
@@ -113,9 +130,11 @@ def _binary_masks_windowed(soft: torch.Tensor, meta: dict, thr: float, chunk: in
             full.append(i)
         else:
             win.append((i, R0, R1, C0, C1, *_needs(R0, R1, ih, H0), *_needs(C0, C1, iw, W0)))
+    if len(full) == n:  # every mask takes the full-frame path: write straight into the output
+        return _binary_masks_full(soft, meta, thr, out)
     for k in range(0, len(full), chunk):
         idx = torch.tensor(full[k:k + chunk], device=dev)
-        out[idx] = _upsample_masks(soft[idx], meta, chunk) > thr
+        out[idx] = _binary_masks_full(soft[idx], meta, thr)
     win.sort(key=lambda w: ((w[2] - w[1]) * (w[4] - w[3]), w[0]))
     for k in range(0, len(win), chunk):
         _windowed_chunk(soft, out, win[k:k + chunk], (h4, w4, ph, pw, ih, iw, H0, W0), thr)
@@ -158,13 +177,9 @@ def _windowed_chunk(soft, out, win, sizes, thr):
     out.view(-1)[flat] = val[ok]
 
 
-def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tensor],
-                  mask_feat: torch.Tensor, meta: dict, cfg: SOLOv2Config, min_score: float = 0.0):
-    """One image. cate_preds: per level (C, S, S) logits; kernel_preds: per level (E, S, S);
-    mask_feat: (E, h/4, w/4). Returns (masks (N, H0, W0) bool, scores (N,), labels (N,)
-    KITTI MOTS class ids), sorted by descending score; masks may still overlap.
-    min_score: drop final scores below it before the (costly) full-size upsampling; 0 keeps
-    SOLOv2's own output (update_thr), which is what mask AP needs."""
+def _flatten_outputs(cate_preds, kernel_preds, mask_feat, cfg: SOLOv2Config):
+    """Points NMS and the flattening shared by `decode_single` and `decode_single_reference`:
+    (scores (P, C) with unmapped head labels zeroed, kernels (P, E), strides (P,), lut)."""
     head_map = cfg.head_to_mots()
     num_classes = cate_preds[0].shape[0]
     e = mask_feat.shape[0]
@@ -178,18 +193,97 @@ def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tenso
     for k, v in head_map.items():
         lut[k] = v
     scores = scores * (lut > 0).to(scores.dtype)[None]          # unmapped head labels dropped
-    empty = (torch.zeros((0, *meta["ori_shape"]), dtype=torch.bool, device=dev),
-             torch.zeros(0, device=dev), torch.zeros(0, dtype=torch.long, device=dev))
+    return scores, kernels, strides, lut
+
+
+def _empty(meta, dev):
+    return (torch.zeros((0, *meta["ori_shape"]), dtype=torch.bool, device=dev),
+            torch.zeros(0, device=dev), torch.zeros(0, dtype=torch.long, device=dev))
+
+
+def _candidate_masks(mask_feat: torch.Tensor, kernels: torch.Tensor, thr: float, chunk: int = 64):
+    """Dynamic 1x1 conv of every candidate's kernel over the mask features (the reference's
+    own `conv2d` call), then sigmoid (in place), binary mask, area and maskness sum in chunks
+    of `chunk` candidates, so that each chunk's maps are cache-sized and no candidate's map is
+    copied. Same values as the reference's `.sigmoid()`, `> thr`, `.sum()` and
+    `(soft * binary).sum()` (the areas are integer sums, exact in float32; soft * 1.0 and
+    soft * 0.0 are the reference's products; the tests pin this bit for bit).
+    Returns soft (P, h*w), binary (P, h*w) bool, area (P,) float, maskness sum (P,)."""
+    p = kernels.shape[0]
+    soft = F.conv2d(mask_feat[None], kernels[:, :, None, None])[0].view(p, -1)
+    binary = torch.empty(soft.shape, dtype=torch.bool, device=soft.device)
+    area = torch.empty(p, dtype=soft.dtype, device=soft.device)
+    msum = torch.empty(p, dtype=soft.dtype, device=soft.device)
+    for i in range(0, p, chunk):
+        s = soft[i:i + chunk].sigmoid_()
+        b = binary[i:i + chunk]
+        torch.gt(s, thr, out=b)
+        bf = b.to(s.dtype)
+        torch.sum(bf, 1, out=area[i:i + chunk])
+        torch.sum(bf.mul_(s), 1, out=msum[i:i + chunk])
+    return soft, binary, area, msum
+
+
+def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tensor],
+                  mask_feat: torch.Tensor, meta: dict, cfg: SOLOv2Config, min_score: float = 0.0):
+    """One image. cate_preds: per level (C, S, S) logits; kernel_preds: per level (E, S, S);
+    mask_feat: (E, h/4, w/4). Returns (masks (N, H0, W0) bool, scores (N,), labels (N,)
+    KITTI MOTS class ids), sorted by descending score; masks may still overlap.
+    min_score: drop final scores below it before the (costly) full-size upsampling; 0 keeps
+    SOLOv2's own output (update_thr), which is what mask AP needs.
+
+    The same output as `decode_single_reference` (the spec's steps written plainly; the tests
+    pin the two equal), computed with less memory traffic: candidates' maps in cache-sized
+    chunks (`_candidate_masks`), no copies of the candidates the area filter drops (only the
+    `nms_pre` best are gathered for Matrix NMS), and the final masks by `_binary_masks_windowed`."""
+    dev = mask_feat.device
+    scores, kernels, strides, lut = _flatten_outputs(cate_preds, kernel_preds, mask_feat, cfg)
     cell, cls = torch.nonzero(scores > cfg.score_thr, as_tuple=True)
     if cell.numel() == 0:
-        return empty
+        return _empty(meta, dev)
+    h4, w4 = mask_feat.shape[-2:]
+    soft, binary, area, msum = _candidate_masks(mask_feat, kernels[cell], cfg.mask_thr)
+    kept = torch.nonzero(area > strides[cell], as_tuple=True)[0]
+    if kept.numel() == 0:
+        return _empty(meta, dev)
+    sc = scores[cell[kept], cls[kept]] * msum[kept] / area[kept]
+    labels = lut[cls[kept]]
+    order = torch.argsort(sc, descending=True, stable=True)   # mask_matrix_nms's own order
+    if cfg.nms_pre > 0:
+        order = order[:cfg.nms_pre]
+    rows = kept[order]
+    sc, labels, idx = mask_matrix_nms(binary[rows], labels[order], sc[order], area[rows], 0, cfg.max_per_img,
+                                      cfg.kernel, cfg.sigma_nms, cfg.update_thr)
+    if min_score > 0:
+        keep = sc >= min_score
+        sc, labels, idx = sc[keep], labels[keep], idx[keep]
+    if idx.numel() == 0:
+        return _empty(meta, dev)
+    fin = soft[rows[idx]].view(-1, h4, w4)
+    if cfg.mask_thr >= 0:  # windowed: same masks, computed only where they can be above mask_thr
+        masks = _binary_masks_windowed(fin, meta, cfg.mask_thr)
+    else:
+        masks = _upsample_masks(fin, meta) > cfg.mask_thr
+    return masks, sc, labels
+
+
+def decode_single_reference(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tensor],
+                            mask_feat: torch.Tensor, meta: dict, cfg: SOLOv2Config, min_score: float = 0.0):
+    """`decode_single` written step by step as the spec (and mmdetection) state it: dynamic
+    conv of every candidate, area filter by copying, Matrix NMS, full-frame upsampling of the
+    kept masks. The reference the fast path is tested and benchmarked against."""
+    dev = mask_feat.device
+    scores, kernels, strides, lut = _flatten_outputs(cate_preds, kernel_preds, mask_feat, cfg)
+    cell, cls = torch.nonzero(scores > cfg.score_thr, as_tuple=True)
+    if cell.numel() == 0:
+        return _empty(meta, dev)
     sc = scores[cell, cls]
     soft = F.conv2d(mask_feat[None], kernels[cell][:, :, None, None])[0].sigmoid()
     binary = soft > cfg.mask_thr
     area = binary.flatten(1).sum(1).float()
     keep = area > strides[cell]
     if not bool(keep.any()):
-        return empty
+        return _empty(meta, dev)
     soft, binary, area, sc, cls = soft[keep], binary[keep], area[keep], sc[keep], cls[keep]
     sc = sc * (soft * binary).flatten(1).sum(1) / area
     labels = lut[cls]
@@ -199,22 +293,20 @@ def decode_single(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tenso
         keep = sc >= min_score
         sc, labels, idx = sc[keep], labels[keep], idx[keep]
     if idx.numel() == 0:
-        return empty
-    if cfg.mask_thr >= 0:  # windowed: same masks, computed only where they can be above mask_thr
-        masks = _binary_masks_windowed(soft[idx], meta, cfg.mask_thr)
-    else:
-        masks = _upsample_masks(soft[idx], meta) > cfg.mask_thr
-    return masks, sc, labels
+        return _empty(meta, dev)
+    return _upsample_masks(soft[idx], meta) > cfg.mask_thr, sc, labels
 
 
 def postprocess(cate_preds: list[torch.Tensor], kernel_preds: list[torch.Tensor],
                 mask_feats: torch.Tensor, metas: list[dict], cfg: SOLOv2Config,
-                disjoint: bool = True, min_score: float = 0.0) -> list[Detections]:
+                disjoint: bool = True, min_score: float = 0.0, reference: bool = False) -> list[Detections]:
     """Batched network outputs -> one Detections per image (bitmaps at the original size;
-    KITTI MOTS classes; with disjoint=True overlaps go to the higher score)."""
+    KITTI MOTS classes; with disjoint=True overlaps go to the higher score). reference=True
+    decodes with `decode_single_reference` (same output, slower; for tests and benchmarks)."""
+    decode = decode_single_reference if reference else decode_single
     out = []
     for b, meta in enumerate(metas):
-        masks, scores, labels = decode_single([c[b] for c in cate_preds], [k[b] for k in kernel_preds],
+        masks, scores, labels = decode([c[b] for c in cate_preds], [k[b] for k in kernel_preds],
                                               mask_feats[b], meta, cfg, min_score)
         h, w = meta["ori_shape"]
         if masks.shape[0] == 0:
