@@ -401,6 +401,50 @@ def evaluate_methods(gt, dets, cls_name, meths: dict) -> dict[str, dict]:
 # ---- dense timing ----------------------------------------------------------------------------
 
 
+class TrackHelperReference:
+    """PointTrack's TrackHelper procedure as the spec (§4) describes it, written from the spec
+    for timing and as an independent check of the `pointtrack` preset: each track holds its
+    id, last mask (full frame) and last frame; every RLE of a frame is decoded to a full-frame
+    mask; active tracks are those seen in the last keep_alive frames; sim = s (o - D) + w
+    IoU(mask, last mask) (D = 0 without embeddings; IoU of the masks by pycocotools); a
+    Hungarian assignment on -sim with pairs of sim <= t at cost 1e9, dropped afterwards; every
+    unmatched detection starts a track at once. No motion, gate or class gate."""
+
+    def __init__(self, s: float, o: float, w: float, t: float, keep_alive: int = 30):
+        self.s, self.o, self.w, self.t, self.keep_alive = s, o, w, t, keep_alive
+        self.masks: list[np.ndarray] = []  # full-frame last mask of each track (Fortran, uint8)
+        self.rles: list[dict] = []
+        self.last: list[int] = []
+        self.ids: list[int] = []
+
+    def update(self, rles: list[dict], t: int) -> np.ndarray:
+        """Ids of the frame's detections (given as compressed RLEs)."""
+        from scipy.optimize import linear_sum_assignment
+
+        n = len(rles)
+        full = mask_utils.decode(rles) if n else None  # (h, w, n): the full-frame masks
+        ids = np.full(n, -1, np.int64)
+        act = [j for j in range(len(self.ids)) if self.last[j] >= t - self.keep_alive]
+        if n and act:
+            iou = np.asarray(mask_utils.iou(rles, [self.rles[j] for j in act], [0] * len(act)), np.float64)
+            sim = self.s * self.o + self.w * iou.reshape(n, len(act))
+            cost = np.where(sim > self.t, -sim, 1e9)
+            r, c = linear_sum_assignment(cost)
+            for i, k in zip(r, c):
+                if cost[i, k] < 1e9:
+                    j = act[k]
+                    ids[i] = self.ids[j]
+                    self.masks[j], self.rles[j], self.last[j] = full[:, :, i], rles[i], t
+        for i in np.flatnonzero(ids < 0):
+            self.ids.append(len(self.ids) + 1)
+            self.masks.append(full[:, :, i])
+            self.rles.append(rles[i])
+            self.last.append(t)
+            ids[i] = self.ids[-1]
+        return ids
+
+
+
 def dense_frames(root: Path, names=("0011", "0012", "0014", "0015"), start=100, frames=60) -> list[Detections]:
     """~30 real car masks per frame: frames of several car sequences overlaid, made disjoint."""
     seqs = [kitti_mots.read_txt(root / "car" / f"{n}.txt", validate=False) for n in names]
@@ -437,7 +481,15 @@ def dense_timing(root: Path, peers: bool, repeats: int = 3) -> dict:
             for p in parts:
                 parts[p].append(tr.last_timing[p])
 
-    fns = {"default (RLE in)": motskit_rle, "default (bitmaps in)": motskit_bitmaps}
+    pt = load_tracker_config("pointtrack").car
+
+    def trackhelper_rle():
+        ref = TrackHelperReference(pt.emb_scale, pt.emb_offset, pt.iou_weight, pt.threshold)
+        for k, d in enumerate(fr):
+            ref.update(d.rles, k)
+
+    fns = {"default (RLE in)": motskit_rle, "default (bitmaps in)": motskit_bitmaps,
+           "TrackHelper reference (RLE in)": trackhelper_rle}
     if peers:
         boxes = [np.concatenate([mk.rle_boxes(d.rles), d.scores[:, None], np.zeros((len(d), 1))], 1).astype(np.float32)
                  for d in fr]
@@ -452,8 +504,9 @@ def dense_timing(root: Path, peers: bool, repeats: int = 3) -> dict:
             fns[f"{name}:kitti"] = run
     t = H.interleaved(fns, repeats=repeats, warmup=1)
     n = len(fr)
-    out = {"objects_per_frame": float(np.mean([len(d) for d in fr])), "frames": n,
-           "ms_per_frame": {k: v["wall_ms"]["min"] / n for k, v in t.summary().items()},
+    ms = {k: v["wall_ms"]["min"] / n for k, v in t.summary().items()}
+    out = {"objects_per_frame": float(np.mean([len(d) for d in fr])), "frames": n, "ms_per_frame": ms,
+           "trackhelper_over_default_rle": ms["TrackHelper reference (RLE in)"] / ms["default (RLE in)"],
            "default_parts_ms_median": {p: 1e3 * float(np.median(v)) for p, v in parts.items()},
            "load": t.as_dict()["load_before"]}
     return out

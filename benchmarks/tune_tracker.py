@@ -15,6 +15,11 @@ preset as it was then (gate.min_iou, gate.growth, similarity.centre_weight were 
 it, as no preset used them any more).
 
     python benchmarks/tune_tracker.py [--max-frames 100] [--seeds 0 1 2]
+
+With `--trials FILE.json` (a list of {"note": ..., "diff": {dotted key: value}}) it evaluates
+those named variants of the `default` preset instead of the grid (an ablation or a proposed
+rule), on the same TUNE data, and writes tuning/<--name>.jsonl and tuning/<--name>.json with
+the objective per class and per profile of each.
 """
 
 from __future__ import annotations
@@ -39,7 +44,8 @@ GRID = [  # (dotted key, values tried besides the current one)
     ("gate.centre", [0.8, 1.25]),
     ("gate.new", [1.5, 3.0]),
     ("gate.area_ratio", [0.0, 2.0, 4.0]),
-    ("gate.recovery", [0.0, 0.5, 1.5]),
+    ("car.recovery", [0.5, 1.0, 1.5]),
+    ("pedestrian.recovery", [0.0, 0.5, 1.5]),
     ("lifecycle.keep_alive", [8, 15]),
     ("lifecycle.birth_score", [0.3, 0.5]),
     ("motion.momentum", [0.3, 0.7]),
@@ -72,6 +78,14 @@ def objective(rows: list[dict]) -> float:
     return 100 * float(np.mean([np.mean(v) for v in by.values()]))
 
 
+def breakdown(rows: list[dict]) -> dict:
+    """{class: {profile: mean HOTA points}} of one trial's rows."""
+    out: dict = {}
+    for r in rows:
+        out.setdefault(r["class"], {}).setdefault(r["profile"], []).append(100 * r["HOTA"])
+    return {c: {p: float(np.mean(v)) for p, v in ps.items()} for c, ps in out.items()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--root", default=str(B.DEFAULT_ROOT))
@@ -79,6 +93,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     ap.add_argument("--min-gain", type=float, default=0.05, help="HOTA points a change must add")
     ap.add_argument("--out", default=str(H.RESULTS / "tuning"))
+    ap.add_argument("--trials", default=None, help="JSON list of {note, diff}: evaluate these variants, not the grid")
+    ap.add_argument("--name", default="trials", help="file stem under --out for this run's trials")
+    ap.add_argument("--classes", nargs="+", default=list(B.CLASSES), choices=list(B.CLASSES))
     a = ap.parse_args(argv)
     import torch
 
@@ -86,7 +103,7 @@ def main(argv=None) -> int:
     record = H.record(a, seed=a.seeds[0])
     root = Path(a.root)
     data = {}
-    for cls_name in B.CLASSES:
+    for cls_name in a.classes:
         names = B.split_names(root, cls_name, "tune")
         assert set(names) == set(B.TUNE[cls_name]), "tuning reads the TUNE sequences only"
         gt = B.load_class(root, cls_name, names, a.max_frames)
@@ -95,7 +112,7 @@ def main(argv=None) -> int:
                 data[(cls_name, prof, seed)] = (gt, B.make_dets(gt, cls_name, prof, seed))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    trials_path = out / "trials.jsonl"
+    trials_path = out / f"{a.name}.jsonl"
     start = cfgmod._deep_update({}, PRESETS["default"])
     base_cfg = load_tracker_config("default")
     current, history = start, []
@@ -110,12 +127,26 @@ def main(argv=None) -> int:
         with open(trials_path, "a") as f:
             for r in rows:
                 f.write(json.dumps(dict(r, trial=k, diff=d, note=note), default=float) + "\n")
-        history.append({"trial": k, "note": note, "diff": d, "objective": obj,
+        per = breakdown(rows)
+        history.append({"trial": k, "note": note, "diff": d, "objective": obj, "by_class_profile": per,
                         "seconds": round(time.perf_counter() - t0, 1)})
-        print(f"trial {k:3d} {note:<36} objective {obj:.3f}  diff {d}", flush=True)
+        print(f"trial {k:3d} {note:<36} objective {obj:.3f}  " + "  ".join(
+            f"{c} " + "/".join(f"{v:.2f}" for v in ps.values()) for c, ps in per.items()) + f"  diff {d}", flush=True)
         return obj
 
     trials_path.write_text("")
+    if a.trials:
+        spec = json.loads(Path(a.trials).read_text())
+        trial(current, "start: default preset")
+        for t in spec:
+            cand = current
+            for key, v in t["diff"].items():
+                cand = with_value(cand, key, v)
+            trial(cand, t["note"])
+        H.write_result(a.name, history, record, out_dir=out, extra={
+            "trials_file": spec, "tune_sequences": B.TUNE, "tune_profiles": B.TUNE_PROFILES,
+            "classes": a.classes, "seeds": a.seeds, "max_frames": a.max_frames})
+        return 0
     best = trial(current, "start: default preset")
     for key, values in GRID:
         for v in values:

@@ -5,16 +5,17 @@ car:
   emb_offset: 0.0
   iou_weight: 0.7333267267862451
   threshold: -8.000964047170747
+  recovery: 0.0
 pedestrian:
   emb_scale: 1.0
   emb_offset: 0.0
   iou_weight: 0.4018455127251079
   threshold: -9.089978404524484
+  recovery: 0.0
 gate:
   centre: 1.0
   new: 0.0
   area_ratio: 0.0
-  recovery: 0.0
 motion:
   predict: false
   momentum: 0.5

@@ -5,16 +5,17 @@ car:
   emb_offset: 8.8102
   iou_weight: 0.74
   threshold: 0.8166
+  recovery: 0.0
 pedestrian:
   emb_scale: 1.3438
   emb_offset: 9.4471
   iou_weight: 0.54
   threshold: 0.4799
+  recovery: 0.0
 gate:
   centre: 0.0
   new: 0.0
   area_ratio: 0.0
-  recovery: 0.0
 motion:
   predict: false
   momentum: 0.5

@@ -100,3 +100,37 @@ def test_damage_profiles_and_oracles():
     assert sum(len(d) for d in kept.values()) > sum(len(d) for d in clean.values())
     same = b.damage(gt, 1, np.random.default_rng(0), p)
     assert all(np.array_equal(same.frames[t].ids, d.ids) for t, d in dets.frames.items())
+
+
+def test_trackhelper_reference_follows_the_spec():
+    """The benchmark's TrackHelper reference (timing only) links by mask IoU with the spec's
+    car values, births every unmatched detection, and forgets a track after keep_alive
+    frames; on a scene without ties it gives the same partition as the `pointtrack` preset."""
+    B = _bench()
+    from motskit.tracking import Tracker, load_tracker_config
+
+    H, W = 60, 400
+
+    def frame(xs):
+        bm = np.zeros((len(xs), H, W), bool)
+        for k, x in enumerate(xs):
+            bm[k, 10:40, x:x + 30] = True
+        return mk.encode(bm)
+
+    pt = load_tracker_config("pointtrack")
+    c = pt.car
+    ref = B.TrackHelperReference(c.emb_scale, c.emb_offset, c.iou_weight, c.threshold, keep_alive=2)
+    scene = {0: [10, 100], 1: [14, 104, 250], 2: [18, 108, 254], 6: [20, 110]}
+    got = {t: ref.update(frame(xs), t).tolist() for t, xs in scene.items()}
+    # frames 1-2: both tracks continue, the new mask at 250 is born as id 3; frame 6 is past
+    # keep_alive 2 for every track: all new ids
+    assert got == {0: [1, 2], 1: [1, 2, 3], 2: [1, 2, 3], 6: [4, 5]}
+    tr = Tracker(load_tracker_config("pointtrack", {"lifecycle": {"keep_alive": 2}}))
+    mine = {}
+    for t, xs in scene.items():
+        r = frame(xs)
+        out = tr.update(Detections(H, W, np.ones(len(r)), np.ones(len(r)), np.full(len(r), -1), rles=r), frame=t)
+        mine[t] = out.ids.tolist()
+    part = lambda d: [[i for i in d[t]] for t in sorted(d)]  # noqa: E731
+    first = {v: k + 1 for k, v in enumerate(dict.fromkeys(i for t in sorted(mine) for i in mine[t]))}
+    assert [[first[i] for i in row] for row in part(mine)] == part(got)

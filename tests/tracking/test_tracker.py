@@ -139,10 +139,14 @@ def test_keep_alive(gap, same):
 
 
 def test_stage_list_of_each_preset():
-    names = lambda n: [s.name for s in S.enabled(load_tracker_config(n))]  # noqa: E731
-    assert names("pointtrack") == names("paper") == ["confident"]
-    assert names("default") == ["confident", "compensated", "low-score", "recovery"]
-    assert [s.name for s in S.enabled(cfg(gate=dict(recovery=1.0)))] == ["confident", "recovery"]
+    names = lambda n, c: [s.name for s in S.enabled(load_tracker_config(n), c)]  # noqa: E731
+    for c in (1, 2):
+        assert names("pointtrack", c) == names("paper", c) == ["confident"]
+    # the recovery stage is per class: pedestrians only (tuning/recovery_per_class.json)
+    assert names("default", 1) == ["confident", "compensated", "low-score"]
+    assert names("default", 2) == ["confident", "compensated", "low-score", "recovery"]
+    assert [s.name for s in S.enabled(cfg(car=dict(recovery=1.0)), 1)] == ["confident", "recovery"]
+    assert [s.name for s in S.enabled(cfg(car=dict(recovery=1.0)), 2)] == ["confident"]
 
 
 @pytest.mark.parametrize("shift,same", [(9, True), (10, True), (11, False), (30, False)])
@@ -211,7 +215,7 @@ def test_low_score_stage_comes_after_the_confident_one_and_never_births():
 def test_recovery_stage_looks_for_a_track_at_its_last_observation(recovery, ids):
     # a track moving +8 px/frame stops dead behind an occluder: back at frame 4 where it was
     # last seen (frame 2), 16 px from its prediction (gate 1 size): only recovery finds it
-    c = cfg(gate=dict(centre=1.0, recovery=recovery), motion=dict(predict=True, momentum=0.5))
+    c = cfg(gate=dict(centre=1.0), car=dict(recovery=recovery), motion=dict(predict=True, momentum=0.5))
     tr = Tracker(c)
     for t in range(3):
         tr.update(frame([(10 + 8 * t, 20, 1)]), frame=t)
@@ -219,6 +223,18 @@ def test_recovery_stage_looks_for_a_track_at_its_last_observation(recovery, ids)
     assert ids_of(out) == ids
     if recovery:
         assert tr.last_stages["recovery"] == [(0, 1001)] and tr.last_stages["confident"] == []
+
+
+@pytest.mark.parametrize("cls,recovered", [(1, False), (2, True)])
+def test_default_recovers_pedestrians_not_cars(cls, recovered):
+    # the same stop behind an occluder as above, with the default preset: the recovery stage
+    # is per class (cars 0, pedestrians 1 size; tuning/recovery_per_class.json)
+    tr = Tracker(load_tracker_config("default"))
+    for t in range(3):
+        tr.update(frame([(10 + 8 * t, 20, cls)]), frame=t)
+    first = make_id(cls, 1)
+    out = tr.update(frame([(26, 20, cls)]), frame=4)
+    assert ids_of(out) == ([first] if recovered else [make_id(cls, 2)])
 
 
 def test_classes_never_share_tracks_and_ids_are_kitti_style():
@@ -273,7 +289,7 @@ def test_paper_preset_is_pointtrack_rule_divided_by_s():
     for a, b in ((pt.car, pa.car), (pt.pedestrian, pa.pedestrian)):
         assert b.iou_weight == pytest.approx(a.iou_weight / a.emb_scale)
         assert b.threshold == pytest.approx(a.threshold / a.emb_scale - a.emb_offset)
-    assert pa.gate.centre == 1.0 and pa.gate.recovery == 0 and not pa.motion.predict
+    assert pa.gate.centre == 1.0 and pa.car.recovery == pa.pedestrian.recovery == 0 and not pa.motion.predict
     assert pa.car.iou_weight == pytest.approx(0.733, abs=1e-3)
     assert pa.car.threshold == pytest.approx(-8.001, abs=1e-3)
     assert pa.pedestrian.iou_weight == pytest.approx(0.402, abs=1e-3)

@@ -1,6 +1,7 @@
 """Tracker configuration: nested dataclasses with bounds on their fields, and the presets.
 
-Only the similarity of a pair is per class (PointTrack fitted it per class, spec §4); every
+Per class are only the similarity of a pair (PointTrack fitted it per class, spec §4) and the
+recovery stage's gate (chosen per class on the TUNE data: benchmarks/results/tuning/); every
 other rule is one rule for both classes. For a detection i and a track j of one class:
 
     sim = s * (o - D(e_i, e_j)) + w * IoU(mask_i, reference mask of j)
@@ -32,12 +33,14 @@ def _f(default, lo=None, hi=None):
 
 @dataclass
 class ClassSimilarity:
-    """PointTrack's per-class rule: sim = s * (o - D) + w * IoU, candidates need sim > t."""
+    """The per-class rules: PointTrack's sim = s * (o - D) + w * IoU (candidates need sim > t),
+    and the recovery stage's gate."""
 
     emb_scale: float = _f(1.0, 0.0)  # s
     emb_offset: float = _f(0.0)  # o
     iou_weight: float = _f(1.0, 0.0)  # w
     threshold: float = _f(0.0)  # t
+    recovery: float = _f(0.0, 0.0)  # recovery stage: centre distance <= this * size at the last observation (0: no such stage)
 
 
 @dataclass
@@ -45,7 +48,6 @@ class Gate:
     centre: float = _f(0.0, 0.0)  # centre distance <= this * predicted size (0: no gate)
     new: float = _f(0.0, 0.0)  # `centre` for tracks without a velocity yet (0: same as centre)
     area_ratio: float = _f(0.0, 0.0)  # areas differ from the predicted one by at most this factor (0: off; else >= 1)
-    recovery: float = _f(0.0, 0.0)  # recovery stage: centre distance <= this * size at the last observation (0: no such stage)
 
 
 @dataclass
@@ -140,8 +142,11 @@ _PAPER = dict(_PAPER_SIM, gate=dict(centre=1.0), lifecycle=dict(keep_alive=30))
 # low-score stage and OC-SORT's recovery stage; values chosen by benchmarks/tune_tracker.py on
 # the TUNE sequences only (trials in benchmarks/results/tuning/).
 _DEFAULT = dict(
-    _PAPER_SIM,
-    gate=dict(centre=1.0, new=2.0, area_ratio=3.0, recovery=1.0),
+    # recovery per class (tuning/recovery_per_class.json): cars' predictions already cover a
+    # reappearance, where the stage mostly hands lost tracks to false positives; pedestrians' do not
+    car=dict(_PAPER_SIM["car"], recovery=0.0),
+    pedestrian=dict(_PAPER_SIM["pedestrian"], recovery=1.0),
+    gate=dict(centre=1.0, new=2.0, area_ratio=3.0),
     motion=dict(predict=True, momentum=0.5, cmc_min_tracks=3),
     # embedding scale of the bundled synthetic embedder: same object ~0.3 apart, others ~2.3
     appearance=dict(momentum=0.8, max_dist=2.0, close=1.0, cost_limit=2.5, reid_keep_alive=60),

@@ -33,7 +33,7 @@ class Stage:
     dets: str  # "confident" (score >= birth_score), "low" (below it) or "left" (any not yet matched)
     tracks: tuple  # states of the (still unmatched) tracks it takes
     reference: str  # "predicted" or "last"
-    gate: str  # the Gate field with the centre limit at a 1-frame gap
+    gate: str  # its centre limit: "centre" (Gate.centre) or "recovery" (the class's recovery)
 
 
 STAGES = (
@@ -47,9 +47,18 @@ STAGES = (
 )
 
 
-def enabled(cfg: TrackerConfig) -> list[Stage]:
-    """The stages a config runs (a stage without detections or without a gate is skipped)."""
-    on = {"confident": True, "compensated": cfg.motion.cmc_min_tracks > 0, "low-score": cfg.lifecycle.birth_score > 0, "recovery": cfg.gate.recovery > 0}
+_TAKES = {s.name: np.isin(np.arange(len(State)), s.tracks) for s in STAGES}
+
+
+def takes(stage: Stage, states: np.ndarray) -> np.ndarray:
+    """Which of the tracks (by state) the stage takes (a table lookup, not np.isin)."""
+    return _TAKES[stage.name][states]
+
+
+def enabled(cfg: TrackerConfig, cls: int) -> list[Stage]:
+    """The stages a config runs for class cls (a stage without detections or without a gate is skipped)."""
+    on = {"confident": True, "compensated": cfg.motion.cmc_min_tracks > 0, "low-score": cfg.lifecycle.birth_score > 0,
+          "recovery": cfg.params(cls).recovery > 0}
     return [s for s in STAGES if on[s.name]]
 
 
@@ -98,7 +107,7 @@ def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs):
         if ap.max_dist > 0:
             valid &= emb_d <= ap.max_dist
     valid &= close | (r.gap <= cfg.lifecycle.keep_alive)[None, :]
-    limit = getattr(g, stage.gate)
+    limit = cs.recovery if stage.gate == "recovery" else g.centre
     if limit > 0:
         base = np.full(nt, limit)
         if stage.gate == "centre" and g.new > 0:

@@ -73,7 +73,7 @@ class Tracker:
             raise ValueError(f"frame {t}: frames must increase (last was {self.frame})")
         self.frame = t
         n = len(dets)
-        sel = np.flatnonzero(np.isin(dets.classes, TRACKED)) if n else np.zeros(0, np.int64)
+        sel = np.flatnonzero((dets.classes == CAR) | (dets.classes == PEDESTRIAN)) if n else np.zeros(0, np.int64)
         crops, boxes, areas, centres = [], np.zeros((0, 4), np.int64), np.zeros(0, np.int64), np.zeros((0, 2))
         if len(sel):
             if dets.bitmaps is None:  # from the RLEs: box crops only, no full-frame decode
@@ -90,6 +90,8 @@ class Tracker:
         self.last_stages = {}
         for c in TRACKED:
             di = np.flatnonzero(dets.classes[sel] == c)
+            if not len(di) and not (self.tracks.cls == c).any():
+                continue
             d = S.Dets([crops[k] for k in di], boxes[di], areas[di], centres[di], scores[di],
                        None if emb is None else emb[di])
             rows, pos = self._associate(t, c, d)
@@ -150,16 +152,20 @@ class Tracker:
         free_d = np.ones(len(d.areas), bool)
         free_t = np.ones(len(rows), bool)
         confident = d.scores >= cfg.lifecycle.birth_score
-        took_d, took_t, flow = [], [], None
-        for stage in S.enabled(cfg):
+        none = np.zeros(0, np.int64)
+        took_d, took_t, flow = [none], [none], None
+        wants = {"confident": confident, "low": ~confident, "left": np.ones_like(confident)}
+        for stage in S.enabled(cfg, c):
             if stage.name == "compensated":  # camera motion from the confident matches moves the rest
                 flow = self._camera(rows, np.concatenate(took_d), np.concatenate(took_t), gap, pc, d, free_t)
                 if flow is None:
                     continue
                 pc[free_t], psize[free_t] = predicted(rows[free_t])
-            want = {"confident": confident, "low": ~confident, "left": np.ones_like(confident)}[stage.dets]
-            a = np.flatnonzero(free_d & want)
-            b = np.flatnonzero(free_t & np.isin(T.state[rows], stage.tracks))
+            a = np.flatnonzero(free_d & wants[stage.dets])
+            b = np.flatnonzero(free_t & S.takes(stage, T.state[rows]))
+            self.last_stages.setdefault(stage.name, [])
+            if not len(a) or not len(b):  # nothing to match: skip building its references
+                continue
             if stage.reference == "predicted":
                 ref = self._refs(rows[b], pc[b], psize[b])
             else:
@@ -173,8 +179,7 @@ class Tracker:
             free_t[pb] = False
             took_d.append(pa)
             took_t.append(pb)
-            self.last_stages.setdefault(stage.name, []).extend(
-                (int(k), int(T.track_id[rows[j]])) for k, j in zip(pa, pb))
+            self.last_stages[stage.name].extend(zip(pa.tolist(), T.track_id[rows[pb]].tolist()))
         pa, pb = np.concatenate(took_d), np.concatenate(took_t)
         self._update(t, rows[pb], d, pa)
         born = np.flatnonzero(free_d & confident)
@@ -222,7 +227,8 @@ class Tracker:
         T, cfg = self.tracks, self.config
         matched = np.zeros(len(T), bool)
         matched[det_track[det_track >= 0]] = True
-        horizon = np.array([cfg.horizon(e is not None) for e in T.emb], np.int64)
+        has_emb = np.fromiter((e is not None for e in T.emb), bool, len(T))
+        horizon = np.where(has_emb, cfg.horizon(True), cfg.horizon(False))
         T.state = transition(T.state, matched, T.hits, t - T.last_frame, horizon, cfg.lifecycle.min_hits)
         for i in np.flatnonzero((T.state == State.ACTIVE) & (T.track_id < 0)):
             T.track_id[i] = self._new_id(int(T.cls[i]))
