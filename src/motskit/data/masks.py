@@ -36,9 +36,13 @@ def decode(rles: list[dict], size: tuple[int, int] | None = None) -> np.ndarray:
 
 
 def rle_area(rles: list[dict]) -> np.ndarray:
+    """Pixel count of each RLE. In chunks of 255: pycocotools 2.0.11's `area` raises
+    OverflowError on a list of more than 255 RLEs (it sizes its output with a uint8)."""
     if not rles:
         return np.zeros(0, dtype=np.int64)
-    return np.asarray(mask_utils.area(list(rles)), dtype=np.int64)
+    rles = list(rles)
+    return np.concatenate([np.asarray(mask_utils.area(rles[i:i + 255]), dtype=np.int64).reshape(-1)
+                           for i in range(0, len(rles), 255)])
 
 
 def rle_boxes(rles: list[dict]) -> np.ndarray:

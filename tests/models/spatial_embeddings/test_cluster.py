@@ -180,3 +180,45 @@ def test_half_precision_map_is_clustered_in_float32():
     got = cluster(half, threshold=0.9, min_pixel=20)
     ref = cluster_reference(half.float(), threshold=0.9, min_pixel=20)
     assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1]) and len(got[1]) > 0
+
+
+@pytest.mark.parametrize("direct_seeds", [0, 3, 10 ** 9])
+def test_band_index_and_direct_paths_match_reference(direct_seeds):
+    # many visited seeds (wide scatter): 0 builds the e_x band index before the first batch,
+    # 3 after the first few seeds (state reordered mid-run), 10**9 never (all pixels tested)
+    for seed, thr, mp in ((5, 0.8, 20), (6, 0.94, 40)):
+        pred = synthetic_prediction(h=80, w=320, n_objects=10, seed=seed, scatter=0.6)
+        st: dict = {}
+        ref = cluster_reference(pred, threshold=thr, min_pixel=mp, stats=st)
+        assert st["seeds"] > 20  # the case the batching is for
+        got = cluster(pred, threshold=thr, min_pixel=mp, direct_seeds=direct_seeds, prefix=64)
+        assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
+
+
+def test_exp_cutoff_is_exact_next_to_ln2():
+    from motskit.models.spatial_embeddings.cluster import _exp_cutoff
+
+    t = _exp_cutoff("cpu")
+    assert t is not None and abs(t - math.log(2)) < 1e-6
+    ln2 = torch.tensor(math.log(2.0), dtype=torch.float32)
+    vals = (ln2.view(torch.int32) + torch.arange(-300, 301, dtype=torch.int32)).view(torch.float32)
+    vals = torch.cat([vals, torch.tensor([0.0, 1e-30, 0.5, 1.0, 80.0, float("inf")])])
+    # the reference's test, evaluated elementwise in a long vector (vectorised loop) and one by one
+    assert torch.equal(torch.exp(-1 * vals) > 0.5, vals < t)
+    assert all(bool(torch.exp(-1 * v[None]) > 0.5) == bool(v < t) for v in vals[295:306])
+    assert not bool(torch.tensor(float("nan")) < t)  # a NaN exponent fails both tests
+
+
+def test_nonfinite_bandwidth_seed_is_clustered_but_rejected():
+    # sigma so large that exp(10 sigma) = inf: the seed's own term is 0 * inf = NaN, so its
+    # proposal is empty (rejected), yet it is marked clustered; the next seed of a (same seed
+    # value, next in row-major order) takes all of a, that pixel included
+    a, b = rect(2, 12, 2, 20), rect(10, 22, 26, 46)
+    pred = make_map([(a, (unit(10), 7 / 1023), unit(3), 0.99), (b, (unit(36), 16 / 1023), unit(3), 0.97)])
+    pred[2:4, 2, 2] = 20.0  # the top seed of a (0.99, first in row-major order)
+    st: dict = {}
+    cluster_reference(pred, threshold=0.94, min_pixel=50, stats=st)
+    assert st["seeds"] == 3
+    imap, scores = both(pred, threshold=0.94, min_pixel=50)
+    assert scores.tolist() == pytest.approx([0.99, 0.97], abs=1e-6)
+    assert torch.equal(imap == 1, torch.from_numpy(a)) and torch.equal(imap == 2, torch.from_numpy(b))

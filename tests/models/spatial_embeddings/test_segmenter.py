@@ -89,3 +89,17 @@ def test_eval_seg_takes_an_se_checkpoint(tmp_path, capsys):
     assert "frames: 2  gt instances: 4" in out and out.strip().splitlines()[-1].startswith("AP50: ")
     assert main(["eval-seg", "--weights", str(p), "--data", str(root), "--test-size", "96x64"]) == 1
     assert "SOLOv2 checkpoints only" in capsys.readouterr().err
+
+
+def test_more_than_255_instances_to_detections():
+    # an untrained SE net emits hundreds of instances per frame; pycocotools 2.0.11's area()
+    # raises OverflowError on more than 255 RLEs (motskit.data.masks.rle_area works in chunks)
+    from motskit.models.spatial_embeddings.segmenter import instances_to_detections
+
+    imap = torch.zeros(30, 40, dtype=torch.int64)
+    imap.view(-1)[:300] = torch.arange(1, 301)  # 300 one-pixel instances
+    imap.view(-1)[300:310] = 7  # instance 7 gets 10 more pixels
+    det = instances_to_detections([(imap, torch.linspace(0.99, 0.5, 300))], ("car",), 0.0, True)
+    expected = np.ones(300, dtype=np.int64)
+    expected[6] = 11
+    assert len(det) == 300 and det.areas.tolist() == expected.tolist()  # by descending score = id order

@@ -12,21 +12,36 @@ argmax; at most `prefix`, by top-k on a unique integer key), computes their mutu
 coverage (one prefix x prefix tensor op) and reads off the chain of visited seeds on the
 host: the first candidate, then the first one not covered by an earlier chain member, ...
 (exact inside the prefix; a prefix fully covered ends the round). The chain is processed
-in batches of up to 24 seeds: each batch's proposals are tested as tensor ops on the
-foreground pixels of each seed's e_x band only (pixels kept ordered by e_x bin, so a band
-is a slice; a pixel outside it cannot pass the test), and per pixel the set of the batch's
-seeds holding it becomes a 24-bit code (a matmul with powers of two). From the codes: the
-first seed clustering each pixel, so every seed's unclustered count at its turn (the
-accept rule: more than min_pixel pixels, more than half unclustered; the stop rule: at
-most min_pixel unclustered) and, for the instance map, the last accepted proposal holding
-each pixel (ids grow along the chain). Host syncs: a few per round and batch, none per seed.
+in batches of up to 23 seeds: each batch's proposals are tested as tensor ops, (K, N) 0/1
+floats, and two matrix-vector products with powers of two turn them into per-pixel codes
+that are exact float32 integers: seed j of the batch as 2^(22 - j) plus 2^23 for pixels
+clustered earlier, so the float's exponent field (one shift) is the first seed clustering
+the pixel, and a bincount of it gives every seed's unclustered count at its turn (the
+accept rule: more than min_pixel pixels, more than half unclustered; the stop rule: at most
+min_pixel unclustered, both applied on the host to the k numbers); and the accepted seeds
+as 2^j, whose exponent field is the last accepted proposal holding the pixel (ids grow
+along the chain, so it overwrites what the pixel held: an elementwise max). Host syncs: a
+few per round and batch, none per seed.
 
-Foreground masking comes first (seed logit > 0 is a superset of sigmoid > 0.5), so tanh,
-sigmoid and the grid are evaluated on the foreground pixels only, with the same
-elementwise float32 arithmetic as the full-map reference.
+Where the time goes (1 CPU thread, KITTI-size maps): with few seeds the fixed per-map
+work dominates, so it is kept to a few passes over the foreground pixels: the foreground
+index comes first (seed logit > 0, a superset of sigmoid > 0.5; numpy's compare and
+flatnonzero on the CPU, 4-5x faster than torch's there), and tanh, sigmoid and the grid are evaluated
+on the foreground pixels only, with the same elementwise float32 arithmetic as the
+full-map reference. The proposal test exp(-a) > 0.5 is a < t for the float32 cut-off t of
+this device's exp, found once per device by evaluating exp on the float32 values next to
+ln 2 (vectorised and scalar code paths; if they disagreed or were not monotonic there, the
+test would evaluate exp). Only when a round's chain brings the seeds tested past
+`direct_seeds` are the foreground pixels reordered by e_x bin (an index built once per map,
+at the start of a round), so that each later seed is tested on the pixels of its e_x band
+only (a slice; a pixel outside it cannot pass); maps with a handful of seeds test every
+foreground pixel and never pay for that index. The reference and this function share
+`relabel` (a bincount of the ids).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import torch
@@ -55,40 +70,57 @@ def _grid_axes(h: int, w: int, device) -> tuple[torch.Tensor, torch.Tensor]:
 
 def relabel(instance_map: torch.Tensor, scores: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Drop ids that hold no pixel and renumber the rest 1..n in id order; scores follow."""
-    present = torch.zeros(len(scores) + 1, dtype=torch.bool, device=instance_map.device)
-    present[instance_map.reshape(-1)] = True
-    present[0] = False
+    present = torch.bincount(instance_map.reshape(-1), minlength=len(scores) + 1)[1:len(scores) + 1] > 0
+    if bool(present.all()):
+        return instance_map, scores.to(instance_map.device)
     keep = present.nonzero().reshape(-1)
     lut = torch.zeros(len(scores) + 1, dtype=torch.int64, device=instance_map.device)
-    lut[keep] = torch.arange(1, len(keep) + 1, device=instance_map.device)
-    return lut[instance_map], scores.to(instance_map.device)[keep - 1]
+    lut[keep + 1] = torch.arange(1, len(keep) + 1, device=instance_map.device)
+    return lut[instance_map], scores.to(instance_map.device)[keep]
 
 
-def _proposal_test(e: torch.Tensor, c: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+_EXP_CUT: dict[str, float | None] = {}
+
+
+def _exp_cutoff(device) -> float | None:
+    """The float32 t such that, for every float32 a >= 0, torch.exp(-1 * a) > 0.5 on this
+    device exactly when a < t; None when the values next to ln 2 do not give one (the
+    vectorised and the scalar tail code paths disagree, or the result is not monotonic)."""
+    key = str(torch.device(device))
+    if key not in _EXP_CUT:
+        ln2 = torch.tensor(math.log(2.0), dtype=torch.float32)
+        vals = (ln2.view(torch.int32) + torch.arange(-64, 65, dtype=torch.int32)).view(torch.float32)
+        v = vals.to(device)
+        body = (torch.exp(-1 * v.repeat(8)) > 0.5).view(8, -1).cpu()  # vectorised loop body
+        single = torch.cat([torch.exp(-1 * v[i:i + 1]) > 0.5 for i in range(len(v))]).cpu()  # scalar tails
+        k = int(single.sum())
+        ok = (bool((body == single[None]).all()) and 0 < k < len(vals) and bool(single[:k].all())
+              and not bool(single[k:].any()))
+        _EXP_CUT[key] = float(vals[k]) if ok else None
+    return _EXP_CUT[key]
+
+
+def _proposal_test(e: torch.Tensor, c: torch.Tensor, s: torch.Tensor, cut: float | None) -> torch.Tensor:
     """e (2, N) embeddings, c (K, 2) centres, s (K, 2) bandwidths -> (K, N) float32, 1 where
     exp(-sum_axis s (e - c)^2) > 0.5 and 0 elsewhere, with the reference's float32
-    arithmetic (x * x is what pow(x, 2) computes; the sum of two terms is a + b). The
-    exponent is clamped at 1 first (exp(-1) < 0.5: no decision changes, and exp never has
-    to produce the slow denormals of far pixels); sign(d - 0.5) is exact near 0.5."""
+    arithmetic (x * x is what pow(x, 2) computes; the sum of two terms is a + b). With the
+    device's cut-off t (see _exp_cutoff) the test is a < t; without, exp is evaluated (the
+    exponent clamped at 1 first: exp(-1) < 0.5, no decision changes, no slow denormals)."""
     a = e[None, 0] - c[:, 0:1]
     a.mul_(a).mul_(s[:, 0:1])
     b = e[None, 1] - c[:, 1:2]
     b.mul_(b).mul_(s[:, 1:2])
-    a.add_(b).clamp_(max=1.0).neg_().exp_()
+    a.add_(b)
+    if cut is not None:
+        return a.lt_(cut)
+    a.clamp_(max=1.0).neg_().exp_()
     return a.sub_(0.5).sign_().clamp_(min=0.0)
 
 
-def _proposals(e: torch.Tensor, c: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
-    """The same test as (K, N) bool."""
-    return _proposal_test(e, c, s) > 0
-
-
-_MAX_BITS = 24  # seeds per batch: their bit codes are exact float32 sums
-
-
-def _high_bit(x: torch.Tensor) -> torch.Tensor:
-    """Index of the highest set bit of positive int64 values below 2^53 (0 for 0)."""
-    return (torch.frexp(x.to(torch.float64)).exponent - 1).clamp(min=0).to(torch.int64)
+_MAX_BITS = 23  # seeds per batch: their bits and the clustered bit 2^23 are exact float32 sums
+_CLUSTERED = float(2 ** _MAX_BITS)
+_DIRECT_SEEDS = 8  # seeds tested on all foreground pixels before the e_x band index is built
+_BINS = 16384  # e_x bins of the band index
 
 
 def _chain(cov: np.ndarray, limit: int) -> list[int]:
@@ -106,18 +138,84 @@ def _chain(cov: np.ndarray, limit: int) -> list[int]:
     return chain
 
 
-_BINS = 16384  # e_x bins of the band index
+def _nonzero(mask: torch.Tensor) -> torch.Tensor:
+    """Indices of the True entries of a 1-d bool tensor, int64, on its device."""
+    if mask.device.type == "cpu":
+        return torch.from_numpy(np.flatnonzero(mask.numpy()))
+    return mask.nonzero().reshape(-1)
 
 
-def _band(bin_of, starts: torch.Tensor, ends: torch.Tensor, cx: torch.Tensor, sx: torch.Tensor):
-    """Per seed, the [lo, hi) range of the binned pixels that can pass its test: the x term
-    alone must stay below the clamp, s_x (e_x - c_x)^2 < 1, so |e_x - c_x| < 1 / sqrt(s_x);
-    widened by a relative and absolute margin and one bin each side (the exact test follows)."""
-    r = torch.nan_to_num(torch.rsqrt(sx.to(torch.float64)), nan=float("inf"), posinf=float("inf")) * 1.001 + 1e-6
-    c = cx.to(torch.float64)
-    b_lo = (bin_of(c - r) - 1).clamp(0, _BINS - 1)
-    b_hi = (bin_of(c + r) + 1).clamp(0, _BINS - 1)
-    return starts[b_lo], ends[b_hi]
+def _foreground(logit: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(h, w) float32 logits -> flat indices, rows and columns of the entries > 0, int64, in
+    row-major order (numpy on the CPU: its compare and flatnonzero are 4-5x faster than
+    torch's there at 1 thread, and the rows come from the row boundaries, no division)."""
+    h, w = logit.shape
+    if logit.device.type == "cpu":
+        idx = np.flatnonzero(logit.numpy() > 0)
+        starts = np.searchsorted(idx, np.arange(h + 1) * w)
+        rows = np.repeat(np.arange(h), np.diff(starts))
+        return torch.from_numpy(idx), torch.from_numpy(rows), torch.from_numpy(idx - rows * w)
+    idx = (logit.reshape(-1) > 0).nonzero().reshape(-1)
+    rows = torch.div(idx, w, rounding_mode="floor")
+    return idx, rows, idx - rows * w
+
+
+def _keys(seed: torch.Tensor, idx: torch.Tensor, cand: torch.Tensor) -> torch.Tensor:
+    """Unique int64 ranks of the candidates: the seed's float32 bits (monotonic for positive
+    floats), ties broken by row-major pixel order (argmax's order: the smaller flat index
+    first)."""
+    bits = seed.index_select(0, cand).view(torch.int32).to(torch.int64)
+    return (bits << 32) + ((1 << 32) - 1 - idx.index_select(0, cand))
+
+
+def _scatter(size: int, index: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
+    """zeros(size) with values at index (int64)."""
+    if index.device.type == "cpu":
+        out = np.zeros(size, dtype=np.int64)
+        out[index.numpy()] = values.numpy()
+        return torch.from_numpy(out)
+    return torch.zeros(size, dtype=torch.int64, device=index.device).index_copy_(0, index, values)
+
+
+_EXP_BIAS = 127  # float32 exponent field of 2^0
+_EXP_TOP = _EXP_BIAS + _MAX_BITS  # exponent field of _CLUSTERED
+
+
+def _exponent(x: torch.Tensor) -> torch.Tensor:
+    """The exponent field of non-negative float32 values (int32): 127 + floor(log2 x) for
+    x >= 1, 0 for 0; for the integer-valued codes, 127 + the index of the highest set bit."""
+    return x.view(torch.int32) >> 23
+
+
+class _BandIndex:
+    """The foreground pixels ordered by e_x bin: a seed's e_x band is the slice
+    [starts[b_lo], ends[b_hi]) of that order."""
+
+    def __init__(self, ex: torch.Tensor):
+        lo, hi = torch.aminmax(ex)
+        self.lo = float(lo)
+        self.scale = (_BINS - 1) / max(float(hi) - self.lo, 1e-12)
+        # ex - lo >= 0, so truncation is floor; float32 rounding moves a value by far less
+        # than the one-bin margin of `band`
+        bins = (ex - self.lo).mul_(self.scale).clamp_(max=_BINS - 1).to(torch.int16)
+        self.perm = torch.sort(bins, stable=True).indices
+        counts = torch.bincount(bins, minlength=_BINS)
+        self.ends = torch.cumsum(counts, 0)
+        self.starts = self.ends - counts
+
+    def band(self, cx: torch.Tensor, sx: torch.Tensor) -> tuple[list[int], list[int]]:
+        """Per seed, the [lo, hi) range of the ordered pixels that can pass its test: the x
+        term alone must stay below the cut-off (< 1), s_x (e_x - c_x)^2 < 1, so |e_x - c_x| <
+        1 / sqrt(s_x); widened by a relative and absolute margin and one bin each side."""
+        r = torch.nan_to_num(torch.rsqrt(sx.to(torch.float64)), nan=float("inf"), posinf=float("inf")) * 1.001 + 1e-6
+        c = cx.to(torch.float64)
+
+        def bin_of(v):
+            return ((v - self.lo) * self.scale).floor().clamp(0, _BINS - 1).to(torch.int64)
+
+        b_lo = (bin_of(c - r) - 1).clamp(0, _BINS - 1)
+        b_hi = (bin_of(c + r) + 1).clamp(0, _BINS - 1)
+        return self.starts[b_lo].tolist(), self.ends[b_hi].tolist()  # host sync
 
 
 def _groups(lo: list[int], hi: list[int], slack: int = 4096) -> list[tuple[list[int], int, int]]:
@@ -150,17 +248,19 @@ def _merge(groups) -> list[tuple[int, int]]:
 
 def _bit_index(x: torch.Tensor) -> torch.Tensor:
     """Index of the highest set bit of positive int32 values below 2^24 (0 for 0)."""
-    return (torch.frexp(x.to(torch.float32)).exponent - 1).clamp(min=0).to(torch.int64)
+    return (torch.frexp(x.to(torch.float32)).exponent - 1).clamp_(min=0).to(torch.int64)
 
 
 @torch.no_grad()
 def cluster(prediction: torch.Tensor, n_sigma: int = 2, threshold: float = 0.94, min_pixel: int = 160,
-            seed_channel: int = 0, prefix: int = 512) -> tuple[torch.Tensor, torch.Tensor]:
+            seed_channel: int = 0, prefix: int = 512, direct_seeds: int = _DIRECT_SEEDS
+            ) -> tuple[torch.Tensor, torch.Tensor]:
     """(2 + n_sigma + classes, H, W) raw network output of one image (on any device) ->
     (instance map (H, W) int64 on that device, 0 = background, ids 1..n in the order the
     instances were found; scores (n,) float32, the seed value of each). seed_channel picks
     the class. Same instances as `cluster_ref.cluster_reference`. prefix (candidates per
-    round) only trades speed."""
+    round) and direct_seeds (seeds tested on all foreground pixels before the e_x band
+    index is built) only trade speed."""
     if n_sigma not in (1, 2):
         raise ValueError(f"n_sigma must be 1 or 2 (2-d embeddings), got {n_sigma}")
     if prediction.dim() != 3 or prediction.shape[0] < 3 + n_sigma + seed_channel:
@@ -168,124 +268,143 @@ def cluster(prediction: torch.Tensor, n_sigma: int = 2, threshold: float = 0.94,
                          f"after 2 + {n_sigma} embedding channels")
     _, h, w = prediction.shape
     dev = prediction.device
-    flat = prediction.reshape(prediction.shape[0], -1).to(torch.float32)  # fp16 / bf16 maps (autocast)
-    logit = flat[2 + n_sigma + seed_channel]
-    idx = (logit > 0).nonzero().reshape(-1)
+    flat = prediction.detach().reshape(prediction.shape[0], -1)
+    logit = flat[2 + n_sigma + seed_channel].to(torch.float32)  # fp16 / bf16 maps (autocast): float32
+    idx, rows, cols = _foreground(logit.view(h, w))
     seed = torch.sigmoid(logit.index_select(0, idx))
-    fg = (seed > 0.5).nonzero().reshape(-1)
-    idx, seed = idx.index_select(0, fg), seed.index_select(0, fg)
+    fg = seed > 0.5  # sigmoid of a tiny positive logit rounds to 0.5
+    if not bool(fg.all()):
+        idx, rows, cols, seed = idx[fg], rows[fg], cols[fg], seed[fg]
     n = int(idx.numel())
-    if n <= min_pixel:
-        return (torch.zeros((h, w), dtype=torch.int64, device=dev),
-                torch.zeros(0, dtype=torch.float32, device=dev))
-    if not bool((seed >= threshold).any()):  # no seed can start an instance
+    cand = _nonzero(seed >= threshold) if n > min_pixel else idx[:0]
+    if cand.numel() == 0:  # |F| <= min_pixel, or no seed can start an instance
         return (torch.zeros((h, w), dtype=torch.int64, device=dev),
                 torch.zeros(0, dtype=torch.float32, device=dev))
     xs, ys = _grid_axes(h, w, dev)
-    e = torch.tanh(flat[0:2].index_select(1, idx))
-    e[0] += xs.index_select(0, idx % w)
-    e[1] += ys.index_select(0, idx // w)  # (2, N) embeddings of the foreground pixels
-    # band index: the foreground pixels are kept ordered by e_x bin (a seed's band is a slice)
-    lo_x, hi_x = float(e[0].min()), float(e[0].max())
-    scale = (_BINS - 1) / max(hi_x - lo_x, 1e-12)
-
-    def bin_of(v):
-        return ((v.to(torch.float64) - lo_x) * scale).floor().clamp(0, _BINS - 1).to(torch.int64)
-
-    bins = bin_of(e[0])
-    perm = torch.sort(bins.to(torch.int16), stable=True).indices
-    counts = torch.bincount(bins, minlength=_BINS)
-    ends = torch.cumsum(counts, 0)
-    starts = ends - counts
-    inv = torch.empty_like(perm)
-    inv[perm] = torch.arange(n, device=dev)
-    # candidate seeds (>= threshold) ranked by a unique integer key: the seed's float32 bits
-    # (monotonic for positive floats), ties broken by row-major order (argmax's order)
-    cand = (seed >= threshold).nonzero().reshape(-1)
-    key = (seed[cand].view(torch.int32).to(torch.int64) << 32) + ((1 << 32) - 1 - cand)
-    cand = inv[cand]  # positions in the band order
-    e = e.index_select(1, perm)
-    idx, seed = idx.index_select(0, perm), seed.index_select(0, perm)
-    sig = flat[2:2 + n_sigma].index_select(1, idx)
-    if n_sigma == 1:
-        sig = sig.expand(2, n)
-    unclustered = torch.ones(n, dtype=torch.bool, device=dev)
-    n_left = n
+    e = torch.tanh(flat[0:2].index_select(1, idx).to(torch.float32))
+    e[0] += xs.index_select(0, cols)
+    e[1] += ys.index_select(0, rows)  # (2, N) embeddings of the foreground pixels
+    sig_rows = flat[2:2 + n_sigma]  # sigma is read at the seeds only
+    cut = _exp_cutoff(dev)
+    # candidate seeds (>= threshold), ranked by a unique integer key
+    key = _keys(seed, idx, cand)
+    # code: per pixel, _CLUSTERED once clustered (0 before); during a batch the bits of the
+    # batch's seeds holding the pixel are added, seed j of the batch as 2^(22 - j), so the
+    # float's exponent field names the first seed holding it (or _CLUSTERED an earlier one)
+    code = torch.zeros(n, dtype=torch.float32, device=dev)
+    acode = torch.zeros(n, dtype=torch.float32, device=dev)  # bits 2^j of the batch's accepted seeds
     inst = torch.zeros(n, dtype=torch.int64, device=dev)
-    code_f = torch.zeros(n, dtype=torch.float32, device=dev)  # per batch: bit set of the seeds holding p
-    scores: list[torch.Tensor] = []
-    next_id = 1
+    pow2_h = 2.0 ** np.arange(_MAX_BITS, dtype=np.float32)
+    rbits_all = torch.from_numpy(pow2_h[::-1].copy()).to(dev)  # seed j of a batch: 2^(22 - j)
+    lut = torch.zeros(_EXP_TOP + 1, dtype=torch.int64)  # exponent field -> instance id (0: none)
+    index = None  # the e_x band index, built once more than direct_seeds seeds were tested
+    n_left, tested, next_id = n, 0, 1
+    scores: list[np.ndarray] = []
     done = False
     size = min(prefix, 256)
+    first_round = True
     while not done:
-        live = unclustered[cand]
-        key = torch.where(live, key, -1)
+        if not first_round:
+            clustered = code.index_select(0, cand) >= _CLUSTERED
+            if bool(clustered.all()):  # host sync: no candidate left
+                break
+            key.masked_fill_(clustered, -1)
+        first_round = False
         m = min(size, int(cand.numel()))
-        if m == 0:
-            break
         top = torch.topk(key, m)
-        pre = cand[top.indices[top.values >= 0]]
+        pre = cand.index_select(0, top.indices[top.values >= 0])
         m = int(pre.numel())  # host sync
         if m == 0:
             break
-        cs = e[:, pre].T.contiguous()  # (M, 2) centres
-        ss = torch.exp(sig[:, pre] * 10).T.contiguous()  # (M, 2) bandwidths
-        cov = _proposals(e[:, pre], cs, ss)
-        cov |= torch.eye(m, dtype=torch.bool, device=dev)  # a seed is marked clustered itself
+        ep = e[:, pre]
+        cs = ep.T.contiguous()  # (M, 2) centres
+        sp = sig_rows.index_select(1, idx.index_select(0, pre)).to(torch.float32)
+        ss = torch.exp(sp * 10).T.expand(m, 2).contiguous()  # (M, 2) bandwidths (n_sigma 1: both axes)
+        cov = _proposal_test(ep, cs, ss, cut) > 0
+        cov.diagonal().fill_(True)  # a seed is marked clustered itself
+        # a seed with a finite bandwidth is in its own proposal (a = 0); one without may not be
+        own_ok = bool(torch.isfinite(ss).all())
         chain = _chain(cov.cpu().numpy(), m)  # host sync: the visited seeds of this prefix, in order
         size = min(prefix, max(256, 4 * len(chain)))
+        if index is None and tested + min(len(chain), _MAX_BITS) > direct_seeds:
+            # reorder the pixels by e_x bin; the candidates, their keys and this round's prefix
+            # (the same pixels in the same order: keys are unique) are found again in the new order
+            index = _BandIndex(e[0])
+            perm = index.perm
+            e, idx, seed = e.index_select(1, perm), idx.index_select(0, perm), seed.index_select(0, perm)
+            cand = _nonzero(seed >= threshold)
+            key = _keys(seed, idx, cand)
+            if tested:
+                code, inst = code.index_select(0, perm), inst.index_select(0, perm)
+                key.masked_fill_(code.index_select(0, cand) >= _CLUSTERED, -1)
+            pre = cand.index_select(0, torch.topk(key, m).indices)
+        pre_seed = seed.index_select(0, pre).cpu().numpy()
         for b0 in range(0, len(chain), _MAX_BITS):
-            ch = torch.as_tensor(chain[b0:b0 + _MAX_BITS], device=dev)
-            k = len(ch)
-            spix, c, s = pre[ch], cs[ch], ss[ch]
-            lo, hi = _band(bin_of, starts, ends, c[:, 0], s[:, 0])
-            lo_h, hi_h = lo.tolist(), hi.tolist()  # host sync
-            groups = _groups(lo_h, hi_h)
+            ch_h = chain[b0:b0 + _MAX_BITS]
+            ch = torch.as_tensor(ch_h, device=dev)
+            k = len(ch_h)
+            tested += k
+            spix, c, s = pre.index_select(0, ch), cs.index_select(0, ch), ss.index_select(0, ch)
+            rbits = rbits_all[:k]
+            if index is None:
+                groups = [(list(range(k)), 0, n)]
+            else:
+                lo_h, hi_h = index.band(c[:, 0], s[:, 0])
+                groups = _groups(lo_h, hi_h)
             spans = _merge(groups)
-            bits = torch.pow(2.0, torch.arange(k, device=dev, dtype=torch.float32))
-            n_prop = torch.zeros(k, dtype=torch.int64, device=dev)
+            n_prop = torch.zeros(k, dtype=torch.float32, device=dev)
+            tested_groups = []
             for g, a, b in groups:
-                gi = torch.as_tensor(g, device=dev)
-                passes = _proposal_test(e[:, a:b], c[gi], s[gi])  # (|g|, b - a) 0 / 1
-                n_prop[gi] = passes.sum(1).to(torch.int64)
-                code_f[a:b] += passes.T @ bits[gi]
-            seed_bits = 1 << torch.arange(k, device=dev, dtype=torch.int32)
-            code_f[spix] += torch.where(code_f[spix].to(torch.int32) & seed_bits != 0, 0, seed_bits).to(torch.float32)
-            cnt = torch.zeros(k + 1, dtype=torch.int64, device=dev)
-            firsts = []
+                if len(g) == k:
+                    passes = _proposal_test(e[:, a:b], c, s, cut)  # (k, b - a) 0 / 1
+                    n_prop += passes.sum(1)
+                    code[a:b] += rbits @ passes
+                    tested_groups.append((None, a, b, passes))
+                else:
+                    gi = torch.as_tensor(g, device=dev)
+                    passes = _proposal_test(e[:, a:b], c.index_select(0, gi), s.index_select(0, gi), cut)
+                    n_prop.index_add_(0, gi, passes.sum(1))
+                    code[a:b] += rbits.index_select(0, gi) @ passes
+                    tested_groups.append((g, a, b, passes))
+            if not own_ok:  # a seed is clustered at its turn even outside its own proposal (then it is
+                # rejected: its bit changes no count but its own, and no instance)
+                held = code.index_select(0, spix)
+                code[spix] = held + torch.where(torch.remainder(torch.floor(held / rbits), 2) == 1, 0.0, rbits)
+            cnt = torch.zeros(_EXP_TOP + 1, dtype=torch.int64, device=dev)
             for a, b in spans:  # the first seed of the batch clustering each pixel, and how many each takes
-                cov_i = code_f[a:b].to(torch.int32)
-                fi = torch.where(cov_i != 0, _bit_index(cov_i & -cov_i), k)
-                firsts.append(fi)
-                cnt += torch.bincount(torch.where(unclustered[a:b], fi, k), minlength=k + 1)
-            cnt = cnt[:k]
-            total_before = n_left - (torch.cumsum(cnt, 0) - cnt)
-            n_unc = cnt - 1  # minus the seed itself, marked clustered before its proposal
+                cnt += torch.bincount(_exponent(code[a:b]), minlength=_EXP_TOP + 1)
+            # the accept / stop rules on the host, on k numbers (one sync)
+            cnt_h = cnt[_EXP_TOP - k:_EXP_TOP].cpu().numpy()[::-1].astype(np.int64)  # seed j: field 149 - j
+            n_prop_h = n_prop.cpu().numpy().astype(np.int64)
+            total_before = n_left - (np.cumsum(cnt_h) - cnt_h)
             alive = total_before > min_pixel
-            stop = k if bool(alive.all()) else int(alive.to(torch.int8).argmin())  # host sync
-            alive[stop:] = False
-            accept = (n_prop > min_pixel) & (2 * n_unc > n_prop) & alive
-            ids = next_id + torch.cumsum(accept.to(torch.int64), 0) - 1
-            acc_mask = int((accept.to(torch.int64) << torch.arange(k, device=dev)).sum())
-            for (a, b), fi in zip(spans, firsts):
-                code_i = code_f[a:b].to(torch.int32)
-                # the proposal bits alone (the forced seed bits are never in an accepted proposal's
-                # count: a seed outside its own proposal is rejected or already holds the bit)
-                acc = code_i & acc_mask
-                inst[a:b] = torch.where(acc != 0, ids[_bit_index(acc)], inst[a:b])  # last accepted wins
-                unclustered[a:b] &= fi >= stop
-                code_f[a:b] = 0
-            n_left -= int(cnt[:stop].sum())
-            scores.append(seed[spix[accept]])
-            next_id = int(ids[-1]) + 1
+            stop = k if alive.all() else int(np.argmin(alive))
+            accept = (n_prop_h > min_pixel) & (2 * (cnt_h - 1) > n_prop_h)  # cnt - 1: minus the seed itself
+            accept[stop:] = False
+            n_acc = int(accept.sum())
+            if n_acc:
+                wbits = torch.from_numpy(np.where(accept, pow2_h[:k], np.float32(0))).to(dev)  # accepted j: 2^j
+                for g, a, b, passes in tested_groups:
+                    acode[a:b] += (wbits if g is None else wbits[g]) @ passes
+                lut[_EXP_BIAS:_EXP_BIAS + k] = torch.from_numpy(next_id + np.cumsum(accept) - 1)
+                lut_d = lut.to(dev)
+            clustered_from = float(2.0 ** (_MAX_BITS - stop))  # the bit of seed stop - 1 (or _CLUSTERED)
+            for a, b in spans:
+                if n_acc:
+                    # the highest accepted bit is the last accepted proposal holding the pixel; ids
+                    # grow along the chain, so it overwrites whatever the pixel held
+                    torch.maximum(inst[a:b], lut_d.index_select(0, _exponent(acode[a:b])), out=inst[a:b])
+                    acode[a:b] = 0
+                code[a:b].ge_(clustered_from).mul_(_CLUSTERED)
+            n_left -= int(cnt_h[:stop].sum())
+            scores.append(pre_seed[np.asarray(ch_h)[accept]])
+            next_id += n_acc
             if stop < k:
                 done = True
                 break
-    sc = torch.cat(scores) if scores else torch.zeros(0, dtype=torch.float32, device=dev)
+    sc = torch.from_numpy(np.concatenate(scores).astype(np.float32) if scores else np.zeros(0, np.float32)).to(dev)
     inst, sc = relabel(inst, sc)
-    out = torch.zeros(h * w, dtype=torch.int64, device=dev)
-    out[idx] = inst
-    return out.view(h, w), sc
+    return _scatter(h * w, idx, inst).view(h, w), sc
 
 
 @torch.no_grad()
