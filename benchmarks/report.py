@@ -99,6 +99,15 @@ def _profiles(doc, cls, method, metric="HOTA", fmt="{:.1f}"):
 
 
 
+def _seg_row(doc, seg, tracker, cls, metric):
+    """A metric of benchmarks/segmenters.py's rows (segmenter, tracker, class)."""
+    hits = [r for r in doc["rows"] if (r["segmenter"], r["tracker"], r["class"]) == (seg, tracker, cls)]
+    if not hits:
+        raise KeyError(f"no segmenters row {seg}/{tracker}/{cls}")
+    v = hits[0][metric]
+    return v if metric == "IDS" else 100 * v
+
+
 # ---------------------------------------------------------------------------------------------
 # the table, in README order
 
@@ -300,6 +309,26 @@ ROWS: list[Row] = [
             "ap75": ("rows", 0, "result", "AP75"),
             "car": ("rows", 0, "result", "AP50_per_class", "car"),
             "ped": ("rows", 0, "result", "AP50_per_class", "pedestrian"),
+        },
+    ),
+    Row(
+        what="SOLOv2 (`tiny`) vs Spatial Embeddings trained from scratch on the same synthetic data, {b:.0f} min "
+             "each on 1 CPU thread ({si} / {ei} iterations), bundled embedder, val {nf} frames 320x96; car, "
+             "`default` tracker",
+        file="segmenters.json",
+        motskit="SOLOv2: sMOTSA {s_s:.1f}, Recall {s_r:.1f}, Precision {s_p:.1f}; SE: sMOTSA {e_s:.1f}, Recall "
+                "{e_r:.1f}, Precision {e_p:.1f}; ms per frame SOLOv2 {s_t:.0f}, SE network and masks {e_n:.0f} + "
+                "clustering {e_c:.0f}",
+        reference="seed paper (KITTI MOTS val, V100): SE + PointTrack car sMOTSA 83.87 "
+                  "(original association) / 85.09 (modified); SE 115 ms + clustering 100 ms of a 247 ms frame",
+        fields={
+            "b": ("training", "budget_minutes"), "si": ("training", "solov2_iterations"),
+            "ei": ("training", "se_iterations"), "nf": ("stages_ms", "SOLOv2 + default", "frames"),
+            **{f"{k}_{m[0].lower()}": (lambda d, k=k, m=m: _seg_row(d, {"s": "SOLOv2", "e": "SE"}[k], "default", "car", m))
+               for k in ("s", "e") for m in ("sMOTSA", "Recall", "Precision")},
+            "s_t": ("stages_ms", "SOLOv2 + default", "segmentation"),
+            "e_n": ("stages_ms", "SE + default", "segmentation"),
+            "e_c": ("stages_ms", "SE + default", "clustering"),
         },
     ),
 ]
