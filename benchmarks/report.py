@@ -294,6 +294,31 @@ ROWS: list[Row] = [
         },
     ),
     Row(
+        what="SOLOv2 vs mmdetection {mmv}, same weights: mmdet's own R18-light / R50 configs (2-class head, random "
+             "init, category bias raised: {n18} / {n50} masks), converted by `motskit convert --from mmdet`; one "
+             "1242x375 frame, CPU, {threads} torch thread, {iters} interleaved rounds, load {load:.1f}",
+        file="segmentation_mmdet.json",
+        motskit="end to end (image in, masks out) R18-light {m18:.0f} ms (median {md18:.0f}), R50 {m50:.0f} "
+                "({md50:.0f}); post-processing alone {p18:.0f} / {p50:.0f} ms; pixels differing from mmdet's masks: "
+                "{d18} / {d50}",
+        reference="mmdet {r18:.0f} ({rd18:.0f}) / {r50:.0f} ({rd50:.0f}) ms: motskit {x18:.2f}x / {x50:.2f}x "
+                  "(median of per-round ratios {y18:.2f}x / {y50:.2f}x); mmdet post-processing {q18:.0f} / {q50:.0f} "
+                  "ms ({z18:.2f}x / {z50:.2f}x)",
+        fields={
+            "mmv": ("run", "mmdet", "mmdet"), "threads": ("run", "config", "threads"),
+            "iters": ("run", "config", "iters"), "load": ("run", "machine", "load_average", 0),
+            **{f"{f}{k}": ("rows", Pick("model", m), *path) for k, m in (("18", "r18_light"), ("50", "r50"))
+               for f, path in (("n", ("compare", "masks_motskit")), ("d", ("compare", "differing_pixels")),
+                               ("m", ("end_to_end", "motskit", "wall_ms", "min")),
+                               ("md", ("end_to_end", "motskit", "wall_ms", "median")),
+                               ("r", ("end_to_end", "mmdet", "wall_ms", "min")),
+                               ("rd", ("end_to_end", "mmdet", "wall_ms", "median")),
+                               ("x", ("speedup_vs_mmdet_min",)), ("y", ("speedup_vs_mmdet_paired", "median")),
+                               ("p", ("post", "motskit", "wall_ms", "min")), ("q", ("post", "mmdet", "wall_ms", "min")),
+                               ("z", ("post_speedup_vs_mmdet_min",)))},
+        },
+    ),
+    Row(
         what="bundled SOLOv2 (`tiny` R18 width 32, {weights}) on a synthetic split never used for choosing "
              "({frames} frames {size}, generator seed {seed})",
         file="seg_ap.json",

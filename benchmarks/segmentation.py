@@ -247,6 +247,15 @@ def _compare(mm_res, det) -> dict:
     return out
 
 
+def _paired(t, num: str, den: str) -> dict:
+    """Per-round ratios num / den (the two ran back to back in each interleaved round, so a
+    load change between rounds cancels): min, median, max and all of them."""
+    import statistics
+
+    r = [a / b for a, b in zip(t.wall[num], t.wall[den])]
+    return {"min": min(r), "median": statistics.median(r), "max": max(r), "rounds": r}
+
+
 def bench_mmdet(name: str, args, tmp: Path) -> dict:
     """One model: mmdet vs motskit (converted from the same weights) end to end and
     post-processing alone, interleaved, 1 frame 1242x375, CPU."""
@@ -284,6 +293,7 @@ def bench_mmdet(name: str, args, tmp: Path) -> dict:
         res["speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit")
         res["speedup_vs_mmdet_median"] = t.ratio("mmdet", "motskit", "median")
         res["reference_post_speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit, reference post-processing")
+        res["speedup_vs_mmdet_paired"] = _paired(t, "mmdet", "motskit")
 
         # post-processing alone, on each side's own network outputs for the same frame
         data = pipe(dict(img=frame, img_id=0))
@@ -302,6 +312,7 @@ def bench_mmdet(name: str, args, tmp: Path) -> dict:
         res["post_speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit")
         res["post_speedup_vs_mmdet_median"] = t.ratio("mmdet", "motskit", "median")
         res["post_speedup_vs_reference_min"] = t.ratio("motskit, reference", "motskit")
+        res["post_speedup_vs_mmdet_paired"] = _paired(t, "mmdet", "motskit")
     return res
 
 
@@ -313,6 +324,10 @@ def run_mmdet(args) -> int:
         for name in args.models:
             print(f"[mmdet vs motskit] {name} ...", file=sys.stderr, flush=True)
             rows.append(bench_mmdet(name, args, Path(tmp)))
+            r = rows[-1]
+            print(f"  {name}: e2e speed-up vs mmdet {r['speedup_vs_mmdet_min']:.2f}x (min), paired median "
+                  f"{r['speedup_vs_mmdet_paired']['median']:.2f}x; post {r['post_speedup_vs_mmdet_min']:.2f}x; "
+                  f"same masks {r['compare']['identical_masks']}", file=sys.stderr, flush=True)
 
     def ms_(r, part, k, q="min"):
         return r[part][k]["wall_ms"][q]
@@ -320,12 +335,14 @@ def run_mmdet(args) -> int:
     m = run["machine"]
     print(f"SOLOv2, mmdet {versions['mmdet']} vs motskit, same weights, one {FRAME_W}x{FRAME_H} frame, ms: min / median "
           f"over {args.iters} interleaved rounds, {args.threads} thread(s), {m['cpu_model']}, load {m['load_average']}")
-    print(H.table(["model", "masks", "same masks", "e2e mmdet", "e2e motskit", "speed-up", "e2e motskit, ref. post",
+    print(H.table(["model", "masks", "same masks", "e2e mmdet", "e2e motskit", "speed-up (min / median / paired median)",
+                   "e2e motskit, ref. post",
                    "post mmdet", "post motskit", "post speed-up"],
                   [[r["model"], r["compare"]["masks_motskit"], r["compare"]["identical_masks"],
                     f"{ms_(r, 'end_to_end', 'mmdet'):.0f} / {ms_(r, 'end_to_end', 'mmdet', 'median'):.0f}",
                     f"{ms_(r, 'end_to_end', 'motskit'):.0f} / {ms_(r, 'end_to_end', 'motskit', 'median'):.0f}",
-                    f"{r['speedup_vs_mmdet_min']:.2f}x / {r['speedup_vs_mmdet_median']:.2f}x",
+                    f"{r['speedup_vs_mmdet_min']:.2f}x / {r['speedup_vs_mmdet_median']:.2f}x / "
+                    f"{r['speedup_vs_mmdet_paired']['median']:.2f}x",
                     f"{ms_(r, 'end_to_end', 'motskit, reference post-processing'):.0f}",
                     f"{ms_(r, 'post', 'mmdet'):.0f} / {ms_(r, 'post', 'mmdet', 'median'):.0f}",
                     f"{ms_(r, 'post', 'motskit'):.0f} / {ms_(r, 'post', 'motskit', 'median'):.0f}",
