@@ -273,9 +273,9 @@ ROWS: list[Row] = [
         motskit="torch eager / onnxruntime end to end: R18-light {t18:.0f} / {o18:.0f} ms ({x18:.2f}x), R34-light "
                 "{t34:.0f} / {o34:.0f} ms ({x34:.2f}x), R50 {t50:.0f} / {o50:.0f} ms ({x50:.2f}x); network alone "
                 "{n18:.2f}x / {n34:.2f}x / {n50:.2f}x",
-        reference="post-processing with the earlier full-frame upsampling (same masks): bundled checkpoint on "
-                  "synthetic frames ({bn} frames, {bm} masks) {bq:.0f} vs {bp:.0f} ms per frame now ({bx:.2f}x); "
-                  "R18-light random weights {q18:.0f} vs {p18:.0f} ms ({px18:.2f}x)",
+        reference="reference post-processing (the plain steps, full-frame upsampling; same masks): bundled "
+                  "checkpoint on synthetic frames ({bn} frames, {bm} masks) {bq:.0f} vs {bp:.0f} ms per frame now "
+                  "({bx:.2f}x); R18-light random weights {q18:.0f} vs {p18:.0f} ms ({px18:.2f}x)",
         fields={
             "threads": ("run", "config", "threads"), "iters": ("run", "config", "iters"),
             "load": ("run", "machine", "load_average", 0),
