@@ -241,6 +241,40 @@ def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: i
     return out
 
 
+def link_stats(root: Path, cls_name: str, split: str, max_frames: int | None) -> dict:
+    """How the pseudo-GT treats PointTrack's links between adjacent frames (data only, no
+    tracker): links kept, links split, and of the splits those that continue a steady motion
+    (the displacement within 0.5 x sqrt(area) of the id's previous one) -- objects moving more
+    than the link rule's 1 size per frame, which a motion model follows and the rule cuts."""
+    kept = split_ = steady = tracklets = 0
+    for name in split_names(root, cls_name, split):
+        s = kitti_mots.read_txt(root / cls_name / f"{name}.txt", name=name)
+        if max_frames is not None:
+            s = Sequence(s.name, s.height, s.width, {t: d for t, d in s.frames.items() if t < max_frames}, max_frames)
+        if not s.frames:
+            continue
+        g = pseudo_gt(s, CLASSES[cls_name])
+        last: dict = {}
+        for t in sorted(s.frames):
+            d = s.frames[t]
+            _, _, area, cen = rle.crops(d.rles)
+            gid = g.frames[t].ids
+            for j, oid in enumerate(d.ids.tolist()):
+                p = last.get(oid)
+                step = None
+                if p is not None and p[0] == t - 1:
+                    step = cen[j] - p[1]
+                    if p[2] == gid[j]:
+                        kept += 1
+                    else:
+                        split_ += 1
+                        steady += p[3] is not None and np.linalg.norm(step - p[3]) <= 0.5 * np.sqrt(area[j])
+                last[oid] = (t, cen[j], gid[j], step)
+        tracklets += len({int(i) for d in g.frames.values() for i in d.ids})
+    return {"class": cls_name, "split": split, "tracklets": tracklets, "adjacent_links_kept": kept,
+            "adjacent_links_split": split_, "split_in_steady_motion": int(steady)}
+
+
 def split_names(root: Path, cls_name: str, split: str) -> list[str]:
     names = sorted(p.stem for p in (root / cls_name).glob("*.txt"))
     return [n for n in names if (n in TUNE[cls_name]) == (split == "tune")]
@@ -495,18 +529,42 @@ def dense_timing(root: Path, peers: bool, repeats: int = 3) -> dict:
                  for d in fr]
         img = np.zeros((fr[0].height, fr[0].width, 3), np.uint8)
         for name in PEERS:
-            make = peer_factory(name, "kitti")
+            for setting in ("kitti", "defaults"):
+                make = peer_factory(name, setting)
 
-            def run(make=make):
-                tr = make()
-                for b in boxes:
-                    tr.update(b, img)
-            fns[f"{name}:kitti"] = run
+                def run(make=make):
+                    tr = make()
+                    for b in boxes:
+                        tr.update(b, img)
+                fns[f"{name}:{setting}"] = run
     t = H.interleaved(fns, repeats=repeats, warmup=1)
     n = len(fr)
-    ms = {k: v["wall_ms"]["min"] / n for k, v in t.summary().items()}
+    summ = t.summary()
+    ms = {k: v["wall_ms"]["min"] / n for k, v in summ.items()}
+    cpu = {k: v["cpu_ms"]["min"] / n for k, v in summ.items()}
+    # the same split of the bitmaps run in process CPU time (the shared cores' other processes
+    # inflate wall time; CPU time much less): the tracker's clock swapped for this run only
+    import motskit.tracking.tracker as trk
+
+    class _CpuClock:
+        perf_counter = staticmethod(time.process_time)
+
+    cpu_parts = {p: [] for p in parts}
+    clock, trk.time = trk.time, _CpuClock
+    try:
+        for _ in range(repeats):
+            tr = Tracker(cfg)
+            for k, d in enumerate(dec):
+                tr.update(d, frame=k)
+                for p in parts:
+                    cpu_parts[p].append(tr.last_timing[p])
+    finally:
+        trk.time = clock
     out = {"objects_per_frame": float(np.mean([len(d) for d in fr])), "frames": n, "ms_per_frame": ms,
+           "cpu_ms_per_frame": cpu,
+           "default_parts_cpu_ms_median": {p: 1e3 * float(np.median(v)) for p, v in cpu_parts.items()},
            "trackhelper_over_default_rle": ms["TrackHelper reference (RLE in)"] / ms["default (RLE in)"],
+           "trackhelper_over_default_rle_cpu": cpu["TrackHelper reference (RLE in)"] / cpu["default (RLE in)"],
            "default_parts_ms_median": {p: 1e3 * float(np.median(v)) for p, v in parts.items()},
            "load": t.as_dict()["load_before"]}
     return out
@@ -592,6 +650,8 @@ def parser():
     p.add_argument("--timing", action="store_true", help="also the dense timing run (~30 car masks per frame)")
     p.add_argument("--timing-only", action="store_true", help="only the dense timing run")
     p.add_argument("--out", default="association", help="benchmarks/results/<OUT>.json")
+    p.add_argument("--link-stats", action="store_true",
+                   help="only the pseudo-GT's treatment of adjacent-frame links per class and split (no tracker)")
     return p
 
 
@@ -603,6 +663,11 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     record = H.record(a, seed=a.seeds[0])
+    if a.link_stats:
+        rows = [link_stats(Path(a.root), c, sp, a.max_frames) for c in a.classes for sp in ("tune", "report")]
+        print(H.table(list(rows[0]), [list(r.values()) for r in rows]))
+        print(f"wrote {H.write_result(a.out, rows, record)}")
+        return 0
     rows, agg = ([], []) if a.timing_only else run(a)
     print_tables(agg)
     if a.timing_only and a.peers:
@@ -616,7 +681,9 @@ def main(argv=None) -> int:
         print(f"\ndense timing ({dt['objects_per_frame']:.1f} car masks/frame, {dt['frames']} frames, min of "
               f"interleaved runs): " + ", ".join(f"{k} {v:.2f} ms" for k, v in dt["ms_per_frame"].items()))
         print("default from bitmaps, median ms per part: " +
-              ", ".join(f"{k} {v:.3f}" for k, v in dt["default_parts_ms_median"].items()))
+              ", ".join(f"{k} {v:.3f}" for k, v in dt["default_parts_ms_median"].items()) + "; CPU time: " +
+              ", ".join(f"{k} {v:.3f}" for k, v in dt["default_parts_cpu_ms_median"].items()))
+        print("CPU ms per frame: " + ", ".join(f"{k} {v:.2f}" for k, v in dt["cpu_ms_per_frame"].items()))
     path = H.write_result(a.out, rows, record, extra=extra)
     print(f"wrote {path}")
     return 0

@@ -195,24 +195,32 @@ ROWS: list[Row] = [
         },
     ),
     Row(
-        what="association, {obj:.1f} real car masks per frame ({n} frames; load {load:.1f})",
+        what="association, {obj:.1f} real car masks per frame ({n} frames; load {load:.1f}; min of interleaved "
+             "runs, wall / process CPU time)",
         file="association_timing.json",
-        motskit="default, whole `update`: {bm:.2f} ms from bitmaps, {rl:.2f} ms from RLEs (medians from bitmaps: "
-                "features {f:.2f} + associate {a:.2f} + output {o:.2f} ms)",
-        reference="BoxMOT `update`, KITTI setting: BoT-SORT {bot:.2f}, ByteTrack {bt:.2f}, BoostTrack {bo:.2f}, "
-                  "HybridSORT {hy:.2f} ms",
+        motskit="default, whole `update`: {bm:.2f} / {bmc:.2f} ms from bitmaps, {rl:.2f} / {rlc:.2f} ms from RLEs "
+                "(median CPU ms from bitmaps: features {f:.2f} + associate {a:.2f} + output {o:.2f})",
+        reference="PointTrack's TrackHelper procedure (spec §4: full-frame decode, mask IoU, Hungarian) from RLEs "
+                  "{th:.2f} / {thc:.2f} ms ({x:.1f}x / {xc:.1f}x); BoxMOT `update`, KITTI setting, CPU ms: BoT-SORT "
+                  "{bot:.2f}, ByteTrack {bt:.2f}, BoostTrack {bo:.2f}, HybridSORT {hy:.2f}",
         fields={
             "obj": ("dense_timing", "objects_per_frame"), "n": ("dense_timing", "frames"),
             "load": ("dense_timing", "load", 0),
             "bm": ("dense_timing", "ms_per_frame", "default (bitmaps in)"),
             "rl": ("dense_timing", "ms_per_frame", "default (RLE in)"),
-            "f": ("dense_timing", "default_parts_ms_median", "features"),
-            "a": ("dense_timing", "default_parts_ms_median", "associate"),
-            "o": ("dense_timing", "default_parts_ms_median", "output"),
-            "bot": ("dense_timing", "ms_per_frame", "BoT-SORT:kitti"),
-            "bt": ("dense_timing", "ms_per_frame", "ByteTrack:kitti"),
-            "bo": ("dense_timing", "ms_per_frame", "BoostTrack:kitti"),
-            "hy": ("dense_timing", "ms_per_frame", "HybridSORT:kitti"),
+            "bmc": ("dense_timing", "cpu_ms_per_frame", "default (bitmaps in)"),
+            "rlc": ("dense_timing", "cpu_ms_per_frame", "default (RLE in)"),
+            "f": ("dense_timing", "default_parts_cpu_ms_median", "features"),
+            "a": ("dense_timing", "default_parts_cpu_ms_median", "associate"),
+            "o": ("dense_timing", "default_parts_cpu_ms_median", "output"),
+            "th": ("dense_timing", "ms_per_frame", "TrackHelper reference (RLE in)"),
+            "thc": ("dense_timing", "cpu_ms_per_frame", "TrackHelper reference (RLE in)"),
+            "x": ("dense_timing", "trackhelper_over_default_rle"),
+            "xc": ("dense_timing", "trackhelper_over_default_rle_cpu"),
+            "bot": ("dense_timing", "cpu_ms_per_frame", "BoT-SORT:kitti"),
+            "bt": ("dense_timing", "cpu_ms_per_frame", "ByteTrack:kitti"),
+            "bo": ("dense_timing", "cpu_ms_per_frame", "BoostTrack:kitti"),
+            "hy": ("dense_timing", "cpu_ms_per_frame", "HybridSORT:kitti"),
         },
     ),
     *[
@@ -244,6 +252,22 @@ ROWS: list[Row] = [
                       "BoostTrack (no ReID, no CMC) {bs}; HybridSORT (no ReID) {hy}",
             fields={
                 k: (lambda x, c=cls, m=m: _profiles(x, c, m + ":kitti"))
+                for k, m in (("bt", "ByteTrack"), ("oc", "OC-SORT"), ("do", "DeepOCSORT"), ("bo", "BoT-SORT"),
+                             ("bs", "BoostTrack"), ("hy", "HybridSORT"))
+            },
+        )
+        for cls in ("car", "pedestrian")
+    ],
+    *[
+        Row(
+            what=f"{cls}s, same detections, BoxMOT 25.0.0 peers, package defaults (frame rate 10; embeddings and "
+                 "CMC off: no images), HOTA mean of seeds 0-2, same four profiles",
+            file="association_peers_defaults.json",
+            motskit="see the rows above",
+            reference="ByteTrack {bt}; OC-SORT {oc}; Deep OC-SORT {do}; BoT-SORT {bo}; BoostTrack {bs}; "
+                      "HybridSORT {hy}",
+            fields={
+                k: (lambda x, c=cls, m=m: _profiles(x, c, m + ":defaults"))
                 for k, m in (("bt", "ByteTrack"), ("oc", "OC-SORT"), ("do", "DeepOCSORT"), ("bo", "BoT-SORT"),
                              ("bs", "BoostTrack"), ("hy", "HybridSORT"))
             },

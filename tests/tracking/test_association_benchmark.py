@@ -134,3 +134,24 @@ def test_trackhelper_reference_follows_the_spec():
     part = lambda d: [[i for i in d[t]] for t in sorted(d)]  # noqa: E731
     first = {v: k + 1 for k, v in enumerate(dict.fromkeys(i for t in sorted(mine) for i in mine[t]))}
     assert [[first[i] for i in row] for row in part(mine)] == part(got)
+
+
+def test_link_stats_counts_steady_movers_the_rule_splits(tmp_path, monkeypatch):
+    B = _bench()
+    from motskit.data import kitti_mots
+
+    # id 7 moves 21 px/frame (20x20 box, size 20): every adjacent link is split, all but the
+    # first in steady motion; id 8 moves 5 px/frame: every link kept
+    H, W = 60, 400
+    frames = {}
+    for t in range(5):
+        bm = np.zeros((2, H, W), bool)
+        bm[0, 5:25, 10 + 21 * t:30 + 21 * t] = True
+        bm[1, 35:55, 300 + 5 * t:320 + 5 * t] = True
+        frames[t] = Detections(H, W, np.full(2, 1), np.ones(2), np.array([7, 8]), rles=mk.encode(bm))
+    (tmp_path / "car").mkdir()
+    kitti_mots.write_txt(tmp_path / "car" / "0000.txt", frames)
+    monkeypatch.setitem(B.TUNE, "car", ["0000"])
+    got = B.link_stats(tmp_path, "car", "tune", None)
+    assert got == {"class": "car", "split": "tune", "tracklets": 6, "adjacent_links_kept": 4,
+                   "adjacent_links_split": 4, "split_in_steady_motion": 3}
