@@ -380,6 +380,25 @@ ROWS: list[Row] = [
             "e_c": ("stages_ms", "SE + default", "clustering"),
         },
     ),
+    Row(
+        what="Spatial Embeddings clustering, {n} synthetic 375x1242 maps ({s0}-{s1} seeds visited; the last two "
+             "with false-positive speckles), threshold 0.94, min_pixel 160, 1 thread, {rep} interleaved rounds, "
+             "load {l0:.1f}",
+        file="se_clustering.json",
+        motskit="batched `cluster`: {ms} ms (min); identical instance maps and scores on {same} of {n} maps",
+        reference="per-candidate loop (spec §2, one host sync per candidate): {rms} ms; ratio {x} "
+                  "(wall min; CPU time {xc})",
+        fields={
+            "n": lambda d: len(d["rows"]), "s0": lambda d: min(r["seeds_visited"] for r in d["rows"]),
+            "s1": lambda d: max(r["seeds_visited"] for r in d["rows"]),
+            "rep": ("run", "config", "repeats"), "l0": ("run", "machine", "load_average", 0),
+            "same": lambda d: sum(bool(r["identical"]) for r in d["rows"]),
+            "ms": lambda d: " / ".join(f"{r['motskit_ms_min']:.0f}" for r in d["rows"]),
+            "rms": lambda d: " / ".join(f"{r['reference_ms_min']:.0f}" for r in d["rows"]),
+            "x": lambda d: " / ".join(f"{r['speedup_min']:.1f}x" for r in d["rows"]),
+            "xc": lambda d: " / ".join(f"{r['speedup_cpu_min']:.1f}x" for r in d["rows"]),
+        },
+    ),
 ]
 
 

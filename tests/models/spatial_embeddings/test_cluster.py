@@ -182,10 +182,10 @@ def test_half_precision_map_is_clustered_in_float32():
     assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1]) and len(got[1]) > 0
 
 
-@pytest.mark.parametrize("direct_seeds", [0, 3, 10 ** 9])
+@pytest.mark.parametrize("direct_seeds", [0, 80, 10 ** 9])
 def test_band_index_and_direct_paths_match_reference(direct_seeds):
     # many visited seeds (wide scatter): 0 builds the e_x band index before the first batch,
-    # 3 after the first few seeds (state reordered mid-run), 10**9 never (all pixels tested)
+    # 80 after 47 / 74 seeds were tested (state reordered mid-run), 10**9 never (all pixels tested)
     for seed, thr, mp in ((5, 0.8, 20), (6, 0.94, 40)):
         pred = synthetic_prediction(h=80, w=320, n_objects=10, seed=seed, scatter=0.6)
         st: dict = {}

@@ -26,16 +26,17 @@ few per round and batch, none per seed.
 Where the time goes (1 CPU thread, KITTI-size maps): with few seeds the fixed per-map
 work dominates, so it is kept to a few passes over the foreground pixels: the foreground
 index comes first (seed logit > 0, a superset of sigmoid > 0.5; numpy's compare and
-flatnonzero on the CPU, 4-5x faster than torch's there), and tanh, sigmoid and the grid are evaluated
-on the foreground pixels only, with the same elementwise float32 arithmetic as the
+flatnonzero on the CPU, 4-5x faster than torch's there), and tanh, sigmoid and the grid
+are evaluated on the foreground pixels only, with the same elementwise float32 arithmetic as the
 full-map reference. The proposal test exp(-a) > 0.5 is a < t for the float32 cut-off t of
 this device's exp, found once per device by evaluating exp on the float32 values next to
 ln 2 (vectorised and scalar code paths; if they disagreed or were not monotonic there, the
 test would evaluate exp). Only when a round's chain brings the seeds tested past
-`direct_seeds` are the foreground pixels reordered by e_x bin (an index built once per map,
-at the start of a round), so that each later seed is tested on the pixels of its e_x band
-only (a slice; a pixel outside it cannot pass); maps with a handful of seeds test every
-foreground pixel and never pay for that index. The reference and this function share
+`direct_seeds`, or is itself at least half that long, are the foreground pixels reordered
+by e_x bin (an index built once per map, at the start of a round), so that each later
+seed is tested on the pixels of its e_x band only (a slice; a pixel outside it cannot
+pass); maps with a handful of seeds test every foreground pixel and never pay for that
+index. The reference and this function share
 `relabel` (a bincount of the ids).
 """
 
@@ -119,7 +120,7 @@ def _proposal_test(e: torch.Tensor, c: torch.Tensor, s: torch.Tensor, cut: float
 
 _MAX_BITS = 23  # seeds per batch: their bits and the clustered bit 2^23 are exact float32 sums
 _CLUSTERED = float(2 ** _MAX_BITS)
-_DIRECT_SEEDS = 8  # seeds tested on all foreground pixels before the e_x band index is built
+_DIRECT_SEEDS = 32  # seeds tested on all pixels before the e_x band index is built (see cluster's docstring)
 _BINS = 16384  # e_x bins of the band index
 
 
@@ -218,7 +219,7 @@ class _BandIndex:
         return self.starts[b_lo].tolist(), self.ends[b_hi].tolist()  # host sync
 
 
-def _groups(lo: list[int], hi: list[int], slack: int = 4096) -> list[tuple[list[int], int, int]]:
+def _groups(lo: list[int], hi: list[int], slack: int = 16384) -> list[tuple[list[int], int, int]]:
     """Seeds (by their bands) -> groups tested together on one slice: seeds sorted by band
     start, a group grows while its slice stays within twice the sum of its bands."""
     order = sorted(range(len(lo)), key=lambda j: lo[j])
@@ -260,7 +261,7 @@ def cluster(prediction: torch.Tensor, n_sigma: int = 2, threshold: float = 0.94,
     instances were found; scores (n,) float32, the seed value of each). seed_channel picks
     the class. Same instances as `cluster_ref.cluster_reference`. prefix (candidates per
     round) and direct_seeds (seeds tested on all foreground pixels before the e_x band
-    index is built) only trade speed."""
+    index is built; also built for a round whose chain has half as many) only trade speed."""
     if n_sigma not in (1, 2):
         raise ValueError(f"n_sigma must be 1 or 2 (2-d embeddings), got {n_sigma}")
     if prediction.dim() != 3 or prediction.shape[0] < 3 + n_sigma + seed_channel:
@@ -297,7 +298,7 @@ def cluster(prediction: torch.Tensor, n_sigma: int = 2, threshold: float = 0.94,
     pow2_h = 2.0 ** np.arange(_MAX_BITS, dtype=np.float32)
     rbits_all = torch.from_numpy(pow2_h[::-1].copy()).to(dev)  # seed j of a batch: 2^(22 - j)
     lut = torch.zeros(_EXP_TOP + 1, dtype=torch.int64)  # exponent field -> instance id (0: none)
-    index = None  # the e_x band index, built once more than direct_seeds seeds were tested
+    index = None  # the e_x band index (see direct_seeds)
     n_left, tested, next_id = n, 0, 1
     scores: list[np.ndarray] = []
     done = False
@@ -326,7 +327,7 @@ def cluster(prediction: torch.Tensor, n_sigma: int = 2, threshold: float = 0.94,
         own_ok = bool(torch.isfinite(ss).all())
         chain = _chain(cov.cpu().numpy(), m)  # host sync: the visited seeds of this prefix, in order
         size = min(prefix, max(256, 4 * len(chain)))
-        if index is None and tested + min(len(chain), _MAX_BITS) > direct_seeds:
+        if index is None and (tested + len(chain) > direct_seeds or 2 * len(chain) >= direct_seeds):
             # reorder the pixels by e_x bin; the candidates, their keys and this round's prefix
             # (the same pixels in the same order: keys are unique) are found again in the new order
             index = _BandIndex(e[0])
