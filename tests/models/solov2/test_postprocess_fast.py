@@ -94,6 +94,19 @@ def test_candidate_masks_equal_conv_reference(chunk):
     assert torch.equal(msum, (ref * rb).sum(1))
 
 
+def test_candidate_masks_bfloat16_areas_exact():
+    """In bfloat16 an area above 256 is not representable: areas are counted as integers and
+    returned in float32, as the reference's `.sum(1).float()` does."""
+    g = torch.Generator().manual_seed(9)
+    mf = torch.randn((16, 32, 96), generator=g).bfloat16()
+    kern = torch.randn((40, 16), generator=g).bfloat16()
+    soft, binary, area, msum = pp._candidate_masks(mf, kern, 0.5, chunk=16)
+    ref = F.conv2d(mf[None], kern[:, :, None, None])[0].sigmoid().flatten(1)
+    rb = ref > 0.5
+    assert area.dtype == torch.float32 and torch.equal(area, rb.sum(1).float()) and float(area.max()) > 256
+    assert torch.equal(soft, ref) and torch.equal(msum, (ref * rb).sum(1))
+
+
 def test_same_label_intersections_equal_full_product():
     g = torch.Generator().manual_seed(7)
     flat = (torch.rand((60, 500), generator=g) > 0.6).float()

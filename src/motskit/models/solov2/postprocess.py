@@ -212,14 +212,18 @@ def _candidate_masks(mask_feat: torch.Tensor, kernels: torch.Tensor, thr: float,
     p = kernels.shape[0]
     soft = F.conv2d(mask_feat[None], kernels[:, :, None, None])[0].view(p, -1)
     binary = torch.empty(soft.shape, dtype=torch.bool, device=soft.device)
-    area = torch.empty(p, dtype=soft.dtype, device=soft.device)
+    area = torch.empty(p, dtype=torch.float32, device=soft.device)
     msum = torch.empty(p, dtype=soft.dtype, device=soft.device)
+    exact = soft.dtype == torch.float32  # integer sums of 0/1 are exact in float32 (not in half / bfloat16)
     for i in range(0, p, chunk):
         s = soft[i:i + chunk].sigmoid_()
         b = binary[i:i + chunk]
         torch.gt(s, thr, out=b)
         bf = b.to(s.dtype)
-        torch.sum(bf, 1, out=area[i:i + chunk])
+        if exact:
+            torch.sum(bf, 1, out=area[i:i + chunk])
+        else:
+            area[i:i + chunk] = b.sum(1).float()
         torch.sum(bf.mul_(s), 1, out=msum[i:i + chunk])
     return soft, binary, area, msum
 
