@@ -227,7 +227,8 @@ def damage(gt: Sequence, cls: int, rng: np.random.Generator, p: Profile) -> Sequ
     return Sequence(gt.name, h, w, frames, gt.num_frames)
 
 
-def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: int | None) -> dict[str, Sequence]:
+def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: int | None,
+               jump: float = 1.0) -> dict[str, Sequence]:
     cls = CLASSES[cls_name]
     out = {}
     for f in sorted((root / cls_name).glob("*.txt")):
@@ -237,11 +238,11 @@ def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: i
         if max_frames is not None and s.num_frames > max_frames:
             s = Sequence(s.name, s.height, s.width, {t: d for t, d in s.frames.items() if t < max_frames}, max_frames)
         if s.frames:
-            out[f.stem] = pseudo_gt(s, cls)
+            out[f.stem] = pseudo_gt(s, cls, jump=jump)
     return out
 
 
-def link_stats(root: Path, cls_name: str, split: str, max_frames: int | None) -> dict:
+def link_stats(root: Path, cls_name: str, split: str, max_frames: int | None, jump: float = 1.0) -> dict:
     """How the pseudo-GT treats PointTrack's links between adjacent frames (data only, no
     tracker): links kept, links split, and of the splits those that continue a steady motion
     (the displacement within 0.5 x sqrt(area) of the id's previous one) -- objects moving more
@@ -253,7 +254,7 @@ def link_stats(root: Path, cls_name: str, split: str, max_frames: int | None) ->
             s = Sequence(s.name, s.height, s.width, {t: d for t, d in s.frames.items() if t < max_frames}, max_frames)
         if not s.frames:
             continue
-        g = pseudo_gt(s, CLASSES[cls_name])
+        g = pseudo_gt(s, CLASSES[cls_name], jump=jump)
         last: dict = {}
         for t in sorted(s.frames):
             d = s.frames[t]
@@ -600,7 +601,7 @@ def run(a) -> tuple[list[dict], list[dict]]:
     if a.methods:
         meths = {k: v for k, v in meths.items() if k in set(a.methods) | {"clean-oracle"}}
     rows = []
-    gts = {c: load_class(root, c, split_names(root, c, a.split), a.max_frames) for c in a.classes}
+    gts = {c: load_class(root, c, split_names(root, c, a.split), a.max_frames, a.link_jump) for c in a.classes}
     partial = H.RESULTS / f"{Path(a.out).name}.partial.jsonl"
     partial.unlink(missing_ok=True)
     for seed in a.seeds:  # seed-major: a run cut short still has every profile for the first seeds
@@ -650,6 +651,8 @@ def parser():
     p.add_argument("--timing", action="store_true", help="also the dense timing run (~30 car masks per frame)")
     p.add_argument("--timing-only", action="store_true", help="only the dense timing run")
     p.add_argument("--out", default="association", help="benchmarks/results/<OUT>.json")
+    p.add_argument("--link-jump", type=float, default=1.0,
+                   help="pseudo-GT link distance at a 1-frame gap, in sizes (sqrt area); 1.0 = the committed runs")
     p.add_argument("--link-stats", action="store_true",
                    help="only the pseudo-GT's treatment of adjacent-frame links per class and split (no tracker)")
     return p
@@ -664,7 +667,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     record = H.record(a, seed=a.seeds[0])
     if a.link_stats:
-        rows = [link_stats(Path(a.root), c, sp, a.max_frames) for c in a.classes for sp in ("tune", "report")]
+        rows = [link_stats(Path(a.root), c, sp, a.max_frames, a.link_jump) for c in a.classes for sp in ("tune", "report")]
         print(H.table(list(rows[0]), [list(r.values()) for r in rows]))
         print(f"wrote {H.write_result(a.out, rows, record)}")
         return 0

@@ -275,6 +275,53 @@ ROWS: list[Row] = [
         for cls in ("car", "pedestrian")
     ],
     Row(
+        what="sensitivity: pseudo-GT linked at 3 sizes (`--link-jump 3`, chosen after the rows above were seen; "
+             "nothing tuned on it), REPORT sequences (first 100 frames), HOTA mean of seeds 0-2, same four profiles",
+        file="association_link3.json",
+        motskit="cars: default {dc} (of the clean oracle {fc}); pedestrians: default {dp} ({fp})",
+        reference="clean oracle: cars {cc}, pedestrians {cp}; seed paper's rule: cars {pc}, pedestrians {pp}; "
+                  "IoU-only Hungarian: cars {ic}, pedestrians {ip}",
+        fields={
+            **{f"d{c[0]}": (lambda x, c=c: _profiles(x, c, "default")) for c in ("car", "pedestrian")},
+            **{f"f{c[0]}": (lambda x, c=c: _profiles(x, c, "default", "HOTA_frac", "{:.1%}"))
+               for c in ("car", "pedestrian")},
+            **{f"c{c[0]}": (lambda x, c=c: _profiles(x, c, "clean-oracle")) for c in ("car", "pedestrian")},
+            **{f"p{c[0]}": (lambda x, c=c: _profiles(x, c, "paper")) for c in ("car", "pedestrian")},
+            **{f"i{c[0]}": (lambda x, c=c: _profiles(x, c, "iou-baseline")) for c in ("car", "pedestrian")},
+        },
+    ),
+    Row(
+        what="sensitivity, same run setting: BoxMOT peers (KITTI setting) on the pseudo-GT linked at 3 sizes, "
+             "HOTA mean of seeds 0-2, same four profiles",
+        file="association_link3_peers.json",
+        motskit="see the row above",
+        reference="cars: ByteTrack {btc}; BoT-SORT {boc}; BoostTrack {bsc}; HybridSORT {hyc}; pedestrians: "
+                  "ByteTrack {btp}; BoT-SORT {bop}; BoostTrack {bsp}; HybridSORT {hyp}",
+        fields={
+            f"{k}{c[0]}": (lambda x, c=c, m=m: _profiles(x, c, m + ":kitti"))
+            for k, m in (("bt", "ByteTrack"), ("bo", "BoT-SORT"), ("bs", "BoostTrack"), ("hy", "HybridSORT"))
+            for c in ("car", "pedestrian")
+        },
+    ),
+    Row(
+        what="identity switches on synthetic look-alike crossings, ground-truth masks (ids stripped), "
+             "{data} (a seed never used for choosing)",
+        file="crossings.json",
+        motskit="default: IDS {d_geo} geometry only, {d_emb} with the bundled embedder (AssA {d_geo_a:.1f} -> "
+                "{d_emb_a:.1f})",
+        reference="seed paper's rule: IDS {p_geo} -> {p_emb} (AssA {p_geo_a:.1f} -> {p_emb_a:.1f}); PointTrack's "
+                  "rule: {t_geo} -> {t_emb} (AssA {t_geo_a:.1f} -> {t_emb_a:.1f})",
+        fields={
+            "data": lambda d: d["data"].replace("motskit synth ", ""),
+            **{f"{k}_{i}": ("rows", Pick("key", f"{name}/{inp}"), "IDS") for k, name in
+               (("d", "default"), ("p", "paper"), ("t", "pointtrack")) for i, inp in
+               (("geo", "geometry only"), ("emb", "embedder"))},
+            **{f"{k}_{i}_a": ("rows", Pick("key", f"{name}/{inp}"), "AssA") for k, name in
+               (("d", "default"), ("p", "paper"), ("t", "pointtrack")) for i, inp in
+               (("geo", "geometry only"), ("emb", "embedder"))},
+        },
+    ),
+    Row(
         what="tracking the bundled segmenter's own detections (4 driving sequences x 150 frames, 960x288, "
              "seed 7: never used for choosing; run {t})",
         file="pipeline_tracking.json",
@@ -397,6 +444,22 @@ ROWS: list[Row] = [
             "rms": lambda d: " / ".join(f"{r['reference_ms_min']:.0f}" for r in d["rows"]),
             "x": lambda d: " / ".join(f"{r['speedup_min']:.1f}x" for r in d["rows"]),
             "xc": lambda d: " / ".join(f"{r['speedup_cpu_min']:.1f}x" for r in d["rows"]),
+        },
+    ),
+    Row(
+        what="the README's demo (`make demo`: {frames} synthetic frames 1242x375 of a held-out seed, bundled "
+             "weights, default tracker; torch's default threads, load {l0:.1f})",
+        file="demo.json",
+        motskit="mean HOTA {hota:.2f}, sMOTSA {smotsa:.2f} (car {car_h:.2f} / {car_s:.2f}, pedestrian "
+                "{ped_h:.2f} / {ped_s:.2f}); {overall:.0f} ms per frame (segmentation {seg:.0f})",
+        reference="-",
+        fields={
+            "frames": ("frames", "0000"), "l0": ("run", "machine", "load_average", 0),
+            "hota": ("rows", Pick("class", "mean"), "HOTA"), "smotsa": ("rows", Pick("class", "mean"), "sMOTSA"),
+            "car_h": ("rows", Pick("class", "car"), "HOTA"), "car_s": ("rows", Pick("class", "car"), "sMOTSA"),
+            "ped_h": ("rows", Pick("class", "pedestrian"), "HOTA"),
+            "ped_s": ("rows", Pick("class", "pedestrian"), "sMOTSA"),
+            "overall": ("overall_mean_ms",), "seg": ("stages_mean_ms", "segmentation"),
         },
     ),
 ]

@@ -288,12 +288,8 @@ def bench_mmdet(name: str, args, tmp: Path) -> dict:
                "motskit": lambda: ms.predict(frame, disjoint=False),
                "motskit, reference post-processing": motskit_ref}
         t = H.interleaved(e2e, args.iters, args.warmup)
-        res["end_to_end"] = t.summary()
-        res["end_to_end_load"] = [t.load_before, t.load_after]
-        res["speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit")
-        res["speedup_vs_mmdet_median"] = t.ratio("mmdet", "motskit", "median")
+        _versus_mmdet(res, t, "end_to_end", "")
         res["reference_post_speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit, reference post-processing")
-        res["speedup_vs_mmdet_paired"] = _paired(t, "mmdet", "motskit")
 
         # post-processing alone, on each side's own network outputs for the same frame
         data = pipe(dict(img=frame, img_id=0))
@@ -307,13 +303,18 @@ def bench_mmdet(name: str, args, tmp: Path) -> dict:
                  "motskit": lambda: post(*out, metas, cfg, disjoint=False),
                  "motskit, reference": lambda: post(*out, metas, cfg, disjoint=False, reference=True)}
         t = H.interleaved(posts, args.iters, args.warmup)
-        res["post"] = t.summary()
-        res["post_load"] = [t.load_before, t.load_after]
-        res["post_speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit")
-        res["post_speedup_vs_mmdet_median"] = t.ratio("mmdet", "motskit", "median")
+        _versus_mmdet(res, t, "post", "post_")
         res["post_speedup_vs_reference_min"] = t.ratio("motskit, reference", "motskit")
-        res["post_speedup_vs_mmdet_paired"] = _paired(t, "mmdet", "motskit")
     return res
+
+
+def _versus_mmdet(res: dict, t, name: str, prefix: str) -> None:
+    """Store a timed mmdet-vs-motskit comparison under res[name] with its load and ratios."""
+    res[name] = t.summary()
+    res[f"{name}_load"] = [t.load_before, t.load_after]
+    res[f"{prefix}speedup_vs_mmdet_min"] = t.ratio("mmdet", "motskit")
+    res[f"{prefix}speedup_vs_mmdet_median"] = t.ratio("mmdet", "motskit", "median")
+    res[f"{prefix}speedup_vs_mmdet_paired"] = _paired(t, "mmdet", "motskit")
 
 
 def run_mmdet(args) -> int:

@@ -155,3 +155,18 @@ def test_link_stats_counts_steady_movers_the_rule_splits(tmp_path, monkeypatch):
     got = B.link_stats(tmp_path, "car", "tune", None)
     assert got == {"class": "car", "split": "tune", "tracklets": 6, "adjacent_links_kept": 4,
                    "adjacent_links_split": 4, "split_in_steady_motion": 3}
+
+
+def test_link_jump_option_reaches_the_pseudo_gt(tmp_path):
+    """`--link-jump` (the sensitivity run) changes the distance rule of the loaded pseudo-GT:
+    a 20-px box moving 50 px per frame splits at 1 size, links at 3."""
+    b = _bench()
+    from motskit.data import kitti_mots
+
+    seq = _seq([100, 150, 200])
+    (tmp_path / "car").mkdir()
+    kitti_mots.write_txt(tmp_path / "car" / "0000.txt", seq.frames)
+    assert b.parser().parse_args([]).link_jump == 1.0
+    one = b.load_class(tmp_path, "car", None, None)["0000"]
+    three = b.load_class(tmp_path, "car", None, None, b.parser().parse_args(["--link-jump", "3"]).link_jump)["0000"]
+    assert _ids(one) == [1001, 1002, 1003] and _ids(three) == [1001, 1001, 1001]
