@@ -99,6 +99,15 @@ def _profiles(doc, cls, method, metric="HOTA", fmt="{:.1f}"):
 
 
 
+PEERS = (("bt", "ByteTrack"), ("oc", "OC-SORT"), ("do", "DeepOCSORT"), ("bo", "BoT-SORT"), ("bs", "BoostTrack"),
+         ("hy", "HybridSORT"))
+
+
+def _peer_fields(cls, setting):
+    """{short name: the peer's per-profile HOTA} of one class and BoxMOT setting."""
+    return {k: (lambda x, m=m: _profiles(x, cls, f"{m}:{setting}")) for k, m in PEERS}
+
+
 def _seg_row(doc, seg, tracker, cls, metric):
     """A metric of benchmarks/segmenters.py's rows (segmenter, tracker, class)."""
     hits = [r for r in doc["rows"] if (r["segmenter"], r["tracker"], r["class"]) == (seg, tracker, cls)]
@@ -250,11 +259,7 @@ ROWS: list[Row] = [
             motskit="see the row above",
             reference="ByteTrack {bt}; OC-SORT {oc}; Deep OC-SORT (no ReID) {do}; BoT-SORT (no ReID, no CMC) {bo}; "
                       "BoostTrack (no ReID, no CMC) {bs}; HybridSORT (no ReID) {hy}",
-            fields={
-                k: (lambda x, c=cls, m=m: _profiles(x, c, m + ":kitti"))
-                for k, m in (("bt", "ByteTrack"), ("oc", "OC-SORT"), ("do", "DeepOCSORT"), ("bo", "BoT-SORT"),
-                             ("bs", "BoostTrack"), ("hy", "HybridSORT"))
-            },
+            fields=_peer_fields(cls, "kitti"),
         )
         for cls in ("car", "pedestrian")
     ],
@@ -266,11 +271,7 @@ ROWS: list[Row] = [
             motskit="see the rows above",
             reference="ByteTrack {bt}; OC-SORT {oc}; Deep OC-SORT {do}; BoT-SORT {bo}; BoostTrack {bs}; "
                       "HybridSORT {hy}",
-            fields={
-                k: (lambda x, c=cls, m=m: _profiles(x, c, m + ":defaults"))
-                for k, m in (("bt", "ByteTrack"), ("oc", "OC-SORT"), ("do", "DeepOCSORT"), ("bo", "BoT-SORT"),
-                             ("bs", "BoostTrack"), ("hy", "HybridSORT"))
-            },
+            fields=_peer_fields(cls, "defaults"),
         )
         for cls in ("car", "pedestrian")
     ],
