@@ -486,15 +486,10 @@ def _stage_rows(timer, segmenter: str, precision: str, objects: list[int], stage
 
 def _tracking_stages(timer, embedder, tracker, img, det, dev, precision):
     """point clouds -> embedding -> association of one frame, timed as MOTSPipeline.step does."""
-    with _autocast(dev, precision):
-        t0 = timer.start()
-        clouds = embedder.point_clouds(img, det)
-        t0 = timer.stop("point_clouds", t0)
-        det.embeddings = embedder.embed_clouds(clouds)
-        t0 = timer.stop("embedding", t0)
-    tracker.update(det)
-    timer.stop("association", t0)
-    return clouds
+    from motskit.pipeline import tracking_stages
+
+    with _autocast(dev, precision):  # the tracker is numpy: autocast does not touch it
+        return tracking_stages(timer, timer.start(), embedder, tracker, img, det)[1]
 
 
 def part_latency_solov2(args, w: PartWriter) -> None:

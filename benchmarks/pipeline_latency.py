@@ -33,7 +33,7 @@ from motskit.data.synth import SynthConfig, generate
 from motskit.models.pointtrack import load_embedder
 from motskit.models.pointtrack.pointcloud_ref import point_clouds_ref
 from motskit.models.solov2 import SOLOv2, load_segmenter, preset
-from motskit.pipeline import StageTimer, bundled_weights
+from motskit.pipeline import StageTimer, bundled_weights, tracking_stages
 from motskit.tracking import Tracker, load_tracker_config
 
 PAPER_V100_MS = {"segmentation": (68, 20), "point_clouds": (11, 10), "embedding": (5, 3), "association": (8, 7)}
@@ -90,13 +90,7 @@ def main() -> None:
                 continue
             # A segmenter hands over bitmaps: decode the GT RLEs outside every timer.
             bitmaps = det.get_bitmaps()
-            t0 = timer.start()
-            clouds = embedder.point_clouds(img, det)
-            t0 = timer.stop("point_clouds", t0)
-            det.embeddings = embedder.embed_clouds(clouds)
-            t0 = timer.stop("embedding", t0)
-            tracker.update(det)
-            timer.stop("association", t0)
+            tracking_stages(timer, timer.start(), embedder, tracker, img, det)
             r0 = time.perf_counter()
             point_clouds_ref(img, bitmaps, det.classes, embedder.points, rng=np.random.default_rng(t))
             ref_ms.append((time.perf_counter() - r0) * 1000)

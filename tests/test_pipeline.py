@@ -16,6 +16,7 @@ from motskit.app.sources import iter_frames
 from motskit.app.track import track_one
 from motskit.pipeline import MOTSPipeline
 from motskit.tracking import Tracker, load_tracker_config
+from tests.app.test_streaming import OracleSegmenter  # GT masks, ids stripped, scores from the area
 
 
 @pytest.fixture(scope="module")
@@ -24,22 +25,6 @@ def synth_root(tmp_path_factory):
     generate(root, SynthConfig(width=320, height=96, frames=12, sequences=1, seed=5), progress=False,
              overwrite=True)
     return root
-
-
-class OracleSegmenter:
-    """Returns the ground-truth masks of each frame (ids stripped), scores descending
-    with the mask area so that the pipeline's behaviour is fully determined."""
-
-    def __init__(self, seq):
-        self.seq, self.t = seq, 0
-
-    def predict(self, images, min_score=0.0):
-        det = self.seq.frame(self.t)
-        self.t += 1
-        det = det.select(det.classes != IGNORE)
-        det.ids = np.full(len(det), -1)
-        det.scores = (0.5 + 0.5 * det.areas / max(1, det.areas.max())).astype(np.float32)
-        return [det]
 
 
 def test_oracle_detections_give_perfect_detection_scores(synth_root, tmp_path):

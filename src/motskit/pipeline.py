@@ -175,14 +175,22 @@ class MOTSPipeline:
         t0 = self.timer.stop("segmentation", t0, minus=sum(substages.values()))
         for name, dt in substages.items():
             self.timer.add(name, dt)
-        if self.embedder is not None and len(dets):
-            clouds = self.embedder.point_clouds(image_bgr, dets)
-            t0 = self.timer.stop("point_clouds", t0)
-            dets.embeddings = self.embedder.embed_clouds(clouds)
-            t0 = self.timer.stop("embedding", t0)
-        tracks = self.tracker.update(dets, frame=frame)
-        self.timer.stop("association", t0)
-        return tracks
+        return tracking_stages(self.timer, t0, self.embedder, self.tracker, image_bgr, dets, frame)[0]
+
+
+def tracking_stages(timer: StageTimer, t0: float, embedder: Embedder | None, tracker, image_bgr: np.ndarray,
+                    dets: Detections, frame: int | None = None):
+    """Point clouds -> embedding -> association of one frame's detections, each charged to its
+    stage from t0 on (the pipeline's step; benchmarks time the same way) -> (tracks, clouds or None)."""
+    clouds = None
+    if embedder is not None and len(dets):
+        clouds = embedder.point_clouds(image_bgr, dets)
+        t0 = timer.stop("point_clouds", t0)
+        dets.embeddings = embedder.embed_clouds(clouds)
+        t0 = timer.stop("embedding", t0)
+    tracks = tracker.update(dets, frame=frame)
+    timer.stop("association", t0)
+    return tracks, clouds
 
 
 def format_timings(timings: dict) -> str:
