@@ -3,8 +3,11 @@
 Pseudo ground truth: PointTrack's masks with its ids split into clean tracklets wherever the id
 jumps to another object. The linking rule is deliberately not a tracker's gate: two successive
 appearances of an id (gap g <= 10 frames) stay one tracklet when their masks overlap
-(IoU >= 0.05) or their centres of mass lie within (1 + 0.5 (g - 1)) x the larger sqrt(area)
-of the two; no velocity, no prediction (`pseudo_gt`).
+(IoU >= 0.05) or their centres of mass lie within (3 + 0.5 (g - 1)) x the larger sqrt(area)
+of the two; no velocity, no prediction (`pseudo_gt`). The 3 sizes come from the data alone
+(`--link-stats`, no tracker): PointTrack's adjacent-frame links of pedestrians all move less
+than 2 sizes, and of the car links a 3-size rule splits, nearly none (3 of 154) continues
+the id's previous displacement; at 1 size (the seed paper's own gate, used before) 281 did.
 
 Detections: the pseudo-GT damaged as a detector would, by one of several damage PROFILES
 (missed masks, occlusion bursts of up to 20 frames, jitter of up to 4 px with erosion /
@@ -86,12 +89,13 @@ PROFILES = {
     "fp-heavy": Profile(0.05, 0.3, (3, 10), 2.0, 0.3, 0.20, (0.4, 0.95), (0.4, 1.0)),
 }
 TUNE_PROFILES = ("light", "noisy")
+LINK_JUMP = 3.0  # pseudo-GT link distance at a 1-frame gap, in sizes (module docstring)
 
 
 # ---- data ---------------------------------------------------------------------------------
 
 
-def pseudo_gt(seq: Sequence, cls: int, link_gap: int = 10, link_iou: float = 0.05, jump: float = 1.0,
+def pseudo_gt(seq: Sequence, cls: int, link_gap: int = 10, link_iou: float = 0.05, jump: float = LINK_JUMP,
               jump_growth: float = 0.5) -> Sequence:
     """Split PointTrack's ids into clean tracklets with fresh ids (cls*1000 + k, or beyond): an
     appearance continues its id's tracklet when the gap g <= link_gap and the two masks have
@@ -228,7 +232,7 @@ def damage(gt: Sequence, cls: int, rng: np.random.Generator, p: Profile) -> Sequ
 
 
 def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: int | None,
-               jump: float = 1.0) -> dict[str, Sequence]:
+               jump: float = LINK_JUMP) -> dict[str, Sequence]:
     cls = CLASSES[cls_name]
     out = {}
     for f in sorted((root / cls_name).glob("*.txt")):
@@ -242,11 +246,11 @@ def load_class(root: Path, cls_name: str, names: list[str] | None, max_frames: i
     return out
 
 
-def link_stats(root: Path, cls_name: str, split: str, max_frames: int | None, jump: float = 1.0) -> dict:
+def link_stats(root: Path, cls_name: str, split: str, max_frames: int | None, jump: float = LINK_JUMP) -> dict:
     """How the pseudo-GT treats PointTrack's links between adjacent frames (data only, no
     tracker): links kept, links split, and of the splits those that continue a steady motion
     (the displacement within 0.5 x sqrt(area) of the id's previous one) -- objects moving more
-    than the link rule's 1 size per frame, which a motion model follows and the rule cuts."""
+    than the link rule's `jump` sizes per frame, which a motion model follows and the rule cuts."""
     kept = split_ = steady = tracklets = 0
     for name in split_names(root, cls_name, split):
         s = kitti_mots.read_txt(root / cls_name / f"{name}.txt", name=name)
@@ -651,8 +655,8 @@ def parser():
     p.add_argument("--timing", action="store_true", help="also the dense timing run (~30 car masks per frame)")
     p.add_argument("--timing-only", action="store_true", help="only the dense timing run")
     p.add_argument("--out", default="association", help="benchmarks/results/<OUT>.json")
-    p.add_argument("--link-jump", type=float, default=1.0,
-                   help="pseudo-GT link distance at a 1-frame gap, in sizes (sqrt area); 1.0 = the committed runs")
+    p.add_argument("--link-jump", type=float, default=LINK_JUMP,
+                   help="pseudo-GT link distance at a 1-frame gap, in sizes (sqrt area)")
     p.add_argument("--link-stats", action="store_true",
                    help="only the pseudo-GT's treatment of adjacent-frame links per class and split (no tracker)")
     return p

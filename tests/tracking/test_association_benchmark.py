@@ -39,17 +39,19 @@ def _ids(seq):
     return [int(seq.frames[t].ids[0]) if t in seq.frames else None for t in range(seq.num_frames)]
 
 
-def test_consecutive_masks_link_by_distance_within_one_size():
+def test_consecutive_masks_link_by_distance_within_three_sizes():
     b = _bench()
-    # 20x20: size 20; 100 -> 120 is 20 px (links), 120 -> 141 is 21 px with no overlap (splits)
-    assert _ids(b.pseudo_gt(_seq([100, 120, 141]), cls=1)) == [1001, 1001, 1002]
+    # 20x20: size 20; 100 -> 160 is 60 px (links), 160 -> 221 is 61 px with no overlap (splits)
+    assert b.LINK_JUMP == 3.0
+    assert _ids(b.pseudo_gt(_seq([100, 160, 221]), cls=1)) == [1001, 1001, 1002]
+    assert _ids(b.pseudo_gt(_seq([100, 120, 141]), cls=1, jump=1.0)) == [1001, 1001, 1002]
 
 
 def test_overlap_links_where_the_distance_does_not():
     b = _bench()
     # a 60x10 box (size 24.5) moving 30 px: too far for the distance rule, IoU 300/900 = 0.33
-    assert _ids(b.pseudo_gt(_seq([100, 130], w=60, h=10), cls=1)) == [1001, 1001]
-    assert _ids(b.pseudo_gt(_seq([100, 130], w=60, h=10), cls=1, link_iou=0.5)) == [1001, 1002]
+    assert _ids(b.pseudo_gt(_seq([100, 130], w=60, h=10), cls=1, jump=1.0)) == [1001, 1001]
+    assert _ids(b.pseudo_gt(_seq([100, 130], w=60, h=10), cls=1, jump=1.0, link_iou=0.5)) == [1001, 1002]
 
 
 @pytest.mark.parametrize("dx,same", [(40, True), (41, False)])
@@ -57,7 +59,7 @@ def test_distance_allowance_grows_with_the_gap_and_ignores_velocity(dx, same):
     b = _bench()
     # gap 3: (1 + 0.5 * 2) * 20 = 40 px from the last centre, whatever the object's velocity
     xs = [40, 60, 100, None, None, 100 + dx]
-    out = _ids(b.pseudo_gt(_seq(xs), cls=1))
+    out = _ids(b.pseudo_gt(_seq(xs), cls=1, jump=1.0))
     assert out[0] == out[1] != out[2]  # 40 px in one frame: a jump
     assert (out[5] == out[2]) == same
 
@@ -140,13 +142,13 @@ def test_link_stats_counts_steady_movers_the_rule_splits(tmp_path, monkeypatch):
     B = _bench()
     from motskit.data import kitti_mots
 
-    # id 7 moves 21 px/frame (20x20 box, size 20): every adjacent link is split, all but the
-    # first in steady motion; id 8 moves 5 px/frame: every link kept
-    H, W = 60, 400
+    # id 7 moves 61 px/frame (20x20 box, size 20, link rule 3 sizes): every adjacent link is
+    # split, all but the first in steady motion; id 8 moves 5 px/frame: every link kept
+    H, W = 60, 600
     frames = {}
     for t in range(5):
         bm = np.zeros((2, H, W), bool)
-        bm[0, 5:25, 10 + 21 * t:30 + 21 * t] = True
+        bm[0, 5:25, 10 + 61 * t:30 + 61 * t] = True
         bm[1, 35:55, 300 + 5 * t:320 + 5 * t] = True
         frames[t] = Detections(H, W, np.full(2, 1), np.ones(2), np.array([7, 8]), rles=mk.encode(bm))
     (tmp_path / "car").mkdir()
@@ -158,15 +160,15 @@ def test_link_stats_counts_steady_movers_the_rule_splits(tmp_path, monkeypatch):
 
 
 def test_link_jump_option_reaches_the_pseudo_gt(tmp_path):
-    """`--link-jump` (the sensitivity run) changes the distance rule of the loaded pseudo-GT:
-    a 20-px box moving 50 px per frame splits at 1 size, links at 3."""
+    """`--link-jump` changes the distance rule of the loaded pseudo-GT: a 20-px box moving 50
+    px per frame splits at 1 size, links at 3 (the default)."""
     b = _bench()
     from motskit.data import kitti_mots
 
     seq = _seq([100, 150, 200])
     (tmp_path / "car").mkdir()
     kitti_mots.write_txt(tmp_path / "car" / "0000.txt", seq.frames)
-    assert b.parser().parse_args([]).link_jump == 1.0
-    one = b.load_class(tmp_path, "car", None, None)["0000"]
-    three = b.load_class(tmp_path, "car", None, None, b.parser().parse_args(["--link-jump", "3"]).link_jump)["0000"]
+    assert b.parser().parse_args([]).link_jump == 3.0
+    three = b.load_class(tmp_path, "car", None, None)["0000"]
+    one = b.load_class(tmp_path, "car", None, None, b.parser().parse_args(["--link-jump", "1"]).link_jump)["0000"]
     assert _ids(one) == [1001, 1002, 1003] and _ids(three) == [1001, 1001, 1001]
