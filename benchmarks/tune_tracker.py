@@ -51,6 +51,7 @@ GRID = [  # (dotted key, values tried besides the current one)
     ("motion.momentum", [0.3, 0.7]),
     ("motion.cmc_min_tracks", [0, 5]),
     ("lifecycle.min_hits", [2]),
+    ("lifecycle.lost_per_hit", [2.0, 3.0, 4.0]),
 ]
 
 

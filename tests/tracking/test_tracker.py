@@ -135,6 +135,20 @@ def test_keep_alive(gap, same):
     assert ids_of(out) == ([1001] if same else [1002])
 
 
+@pytest.mark.parametrize("hits,keep_alive,gap,same", [(1, 10, 2, True), (1, 10, 3, False), (3, 10, 5, True),
+                                                     (3, 10, 6, False), (3, 4, 4, True), (3, 4, 5, False)])
+def test_lost_per_hit_shortens_the_memory_of_tracks_seen_little(hits, keep_alive, gap, same):
+    # lost_per_hit 1.5: a track seen once is kept ceil(1.5) = 2 frames, seen 3 times ceil(4.5) = 5,
+    # never more than keep_alive
+    tr = Tracker(cfg(gate=dict(centre=1.0), lifecycle=dict(keep_alive=keep_alive, lost_per_hit=1.5)))
+    for t in range(hits):
+        tr.update(frame([(20, 20, 1)]), frame=t)
+    for t in range(hits, hits - 1 + gap):
+        tr.update(frame([]), frame=t)
+    out = tr.update(frame([(20, 20, 1)]), frame=hits - 1 + gap)
+    assert ids_of(out) == ([1001] if same else [1002])
+
+
 # ---- stages ---------------------------------------------------------------------------------
 
 

@@ -73,6 +73,7 @@ class Lifecycle:
     keep_alive: int = _f(30, 0)  # a lost track stays matchable this many frames
     birth_score: float = _f(0.0, 0.0, 1.0)  # below: matched only after the others, never born (ByteTrack)
     min_hits: int = _f(1, 1)  # a track is reported (and gets an id) from this many hits on
+    lost_per_hit: float = _f(0.0, 0.0)  # a lost track is kept at most this many frames per hit (0: off)
 
 
 @dataclass

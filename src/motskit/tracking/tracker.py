@@ -229,6 +229,8 @@ class Tracker:
         matched[det_track[det_track >= 0]] = True
         has_emb = np.fromiter((e is not None for e in T.emb), bool, len(T))
         horizon = np.where(has_emb, cfg.horizon(True), cfg.horizon(False))
+        if cfg.lifecycle.lost_per_hit > 0:  # little evidence, short memory: a 1-frame false positive goes soon
+            horizon = np.minimum(horizon, np.ceil(cfg.lifecycle.lost_per_hit * T.hits))
         T.state = transition(T.state, matched, T.hits, t - T.last_frame, horizon, cfg.lifecycle.min_hits)
         for i in np.flatnonzero((T.state == State.ACTIVE) & (T.track_id < 0)):
             T.track_id[i] = self._new_id(int(T.cls[i]))
