@@ -5,7 +5,7 @@ car:
   emb_offset: 0.0
   iou_weight: 0.7333267267862451
   threshold: -8.000964047170747
-  recovery: 0.0
+  recovery: 0.5
 pedestrian:
   emb_scale: 1.0
   emb_offset: 0.0
@@ -13,8 +13,8 @@ pedestrian:
   threshold: -9.089978404524484
   recovery: 1.0
 gate:
-  centre: 1.0
-  new: 2.0
+  centre: 0.8
+  new: 1.5
   area_ratio: 3.0
 motion:
   predict: true
@@ -27,9 +27,10 @@ appearance:
   cost_limit: 2.5
   reid_keep_alive: 60
 lifecycle:
-  keep_alive: 10
-  birth_score: 0.4
+  keep_alive: 8
+  birth_score: 0.5
   min_hits: 1
+  lost_per_hit: 3.0
 stitch:
   max_gap: 3
   gate: 1.0

@@ -30,6 +30,7 @@ lifecycle:
   keep_alive: 30
   birth_score: 0.0
   min_hits: 1
+  lost_per_hit: 0.0
 stitch:
   max_gap: 0
   gate: 1.0

@@ -156,9 +156,8 @@ def test_stage_list_of_each_preset():
     names = lambda n, c: [s.name for s in S.enabled(load_tracker_config(n), c)]  # noqa: E731
     for c in (1, 2):
         assert names("pointtrack", c) == names("paper", c) == ["confident"]
-    # the recovery stage is per class: pedestrians only (tuning/recovery_per_class.json)
-    assert names("default", 1) == ["confident", "compensated", "low-score"]
-    assert names("default", 2) == ["confident", "compensated", "low-score", "recovery"]
+    for c in (1, 2):
+        assert names("default", c) == ["confident", "compensated", "low-score", "recovery"]
     assert [s.name for s in S.enabled(cfg(car=dict(recovery=1.0)), 1)] == ["confident", "recovery"]
     assert [s.name for s in S.enabled(cfg(car=dict(recovery=1.0)), 2)] == ["confident"]
 
@@ -239,15 +238,16 @@ def test_recovery_stage_looks_for_a_track_at_its_last_observation(recovery, ids)
         assert tr.last_stages["recovery"] == [(0, 1001)] and tr.last_stages["confident"] == []
 
 
-@pytest.mark.parametrize("cls,recovered", [(1, False), (2, True)])
-def test_default_recovers_pedestrians_not_cars(cls, recovered):
-    # the same stop behind an occluder as above, with the default preset: the recovery stage
-    # is per class (cars 0, pedestrians 1 size; tuning/recovery_per_class.json)
+@pytest.mark.parametrize("cls,x,recovered", [(1, 23, True), (1, 19, False), (2, 19, True), (2, 15, False)])
+def test_default_recovery_gate_is_per_class(cls, x, recovered):
+    # the stop behind an occluder as above, with the default preset, back x - 26 px from where
+    # it was last seen and >= 19 px from its prediction (42; gate 0.8 size): only the recovery
+    # stage can find it, within 0.5 size (5 px) for cars and 1 size (10 px) for pedestrians
     tr = Tracker(load_tracker_config("default"))
     for t in range(3):
         tr.update(frame([(10 + 8 * t, 20, cls)]), frame=t)
     first = make_id(cls, 1)
-    out = tr.update(frame([(26, 20, cls)]), frame=4)
+    out = tr.update(frame([(x, 20, cls)]), frame=4)
     assert ids_of(out) == ([first] if recovered else [make_id(cls, 2)])
 
 

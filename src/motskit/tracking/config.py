@@ -143,15 +143,13 @@ _PAPER = dict(_PAPER_SIM, gate=dict(centre=1.0), lifecycle=dict(keep_alive=30))
 # low-score stage and OC-SORT's recovery stage; values chosen by benchmarks/tune_tracker.py on
 # the TUNE sequences only (trials in benchmarks/results/tuning/).
 _DEFAULT = dict(
-    # recovery per class (tuning/recovery_per_class.json): cars' predictions already cover a
-    # reappearance, where the stage mostly hands lost tracks to false positives; pedestrians' do not
-    car=dict(_PAPER_SIM["car"], recovery=0.0),
+    car=dict(_PAPER_SIM["car"], recovery=0.5),
     pedestrian=dict(_PAPER_SIM["pedestrian"], recovery=1.0),
-    gate=dict(centre=1.0, new=2.0, area_ratio=3.0),
+    gate=dict(centre=0.8, new=1.5, area_ratio=3.0),
     motion=dict(predict=True, momentum=0.5, cmc_min_tracks=3),
     # embedding scale of the bundled synthetic embedder: same object ~0.3 apart, others ~2.3
     appearance=dict(momentum=0.8, max_dist=2.0, close=1.0, cost_limit=2.5, reid_keep_alive=60),
-    lifecycle=dict(keep_alive=10, birth_score=0.4, min_hits=1),
+    lifecycle=dict(keep_alive=8, birth_score=0.5, min_hits=1, lost_per_hit=3.0),
     stitch=dict(max_gap=3),
 )
 
