@@ -15,6 +15,7 @@ from scipy.optimize import linear_sum_assignment
 from motskit.data import masks as mk
 
 INVALID = 1e9
+_XYXY = [0, 1, 0, 1]  # (x, y) columns repeated: a shift or corner (x, y) applied to both corners of a box
 
 
 def frame_crops(bitmaps: np.ndarray, boxes: np.ndarray, index=None):
@@ -56,10 +57,10 @@ def boxes_of(det) -> np.ndarray:
     return det._cache["boxes"]
 
 
-def _windows(lo: np.ndarray, hi: np.ndarray, box: np.ndarray) -> list:
-    """Box overlaps [lo, hi) ((P, 2) x, y) in the coordinates of crops with boxes box (P, 4)
-    -> P [y0, y1, x0, x1] lists of plain ints (slicing with them is cheaper than with numpy ints)."""
-    return np.stack([lo[:, 1] - box[:, 1], hi[:, 1] - box[:, 1], lo[:, 0] - box[:, 0], hi[:, 0] - box[:, 0]], 1).tolist()
+def _windows(box: np.ndarray, crop_boxes: np.ndarray) -> list:
+    """Boxes (P, 4) (x0, y0, x1, y1) in the coordinates of crops with boxes crop_boxes (P, 4)
+    -> P [x0, y0, x1, y1] lists of plain ints (slicing with them is cheaper than with numpy ints)."""
+    return (box - crop_boxes[:, _XYXY]).tolist()
 
 
 def pairwise_iou(crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=None, candidates=None) -> np.ndarray:
@@ -75,24 +76,23 @@ def pairwise_iou(crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=N
         ii, jj = np.divmod(np.arange(na * nb), nb)
     else:
         ii, jj = np.nonzero(candidates)
+        if not len(ii):
+            return out
+    if shift_b is not None:
+        boxes_b = boxes_b + np.asarray(shift_b, dtype=np.int64)[:, _XYXY]
     ba = boxes_a[ii]
     bb = boxes_b[jj]
-    if shift_b is not None:
-        s = np.asarray(shift_b, dtype=np.int64)[jj]
-        bb = bb + np.concatenate([s, s], axis=1)
     # box overlaps of the pairs, only where the boxes intersect
-    lo = np.maximum(ba[:, :2], bb[:, :2])
-    hi = np.minimum(ba[:, 2:], bb[:, 2:])
-    hit = (hi > lo).all(1)
-    aa, ab = areas_a[ii], areas_b[jj]
+    box = np.concatenate([np.maximum(ba[:, :2], bb[:, :2]), np.minimum(ba[:, 2:], bb[:, 2:])], 1)
+    hit = (box[:, 2:] > box[:, :2]).all(1)
     if not hit.any():
         return out
-    ii, jj, ba, bb, lo, hi, aa, ab = (x[hit] for x in (ii, jj, ba, bb, lo, hi, aa, ab))
-    wa, wb = _windows(lo, hi, ba), _windows(lo, hi, bb)
-    inter = np.fromiter((np.count_nonzero(crops_a[i][a0:a1, b0:b1] & crops_b[j][c0:c1, d0:d1])
-                         for i, j, (a0, a1, b0, b1), (c0, c1, d0, d1) in zip(ii.tolist(), jj.tolist(), wa, wb)),
+    ii, jj, box = ii[hit], jj[hit], box[hit]
+    wa, wb = _windows(box, ba[hit]), _windows(box, bb[hit])
+    inter = np.fromiter((np.count_nonzero(crops_a[i][a1:a3, a0:a2] & crops_b[j][b1:b3, b0:b2])
+                         for i, j, (a0, a1, a2, a3), (b0, b1, b2, b3) in zip(ii.tolist(), jj.tolist(), wa, wb)),
                         dtype=np.float64, count=len(ii))
-    out[ii, jj] = inter / np.maximum(aa + ab - inter, 1)
+    out[ii, jj] = inter / np.maximum(areas_a[ii] + areas_b[jj] - inter, 1)
     return out
 
 
@@ -118,16 +118,15 @@ def resolve_overlaps(crops, boxes, scores) -> dict[int, np.ndarray]:
     ii, jj = np.nonzero(hit)
     if not len(ii):
         return out
-    lo = np.stack([ix0[ii, jj], iy0[ii, jj]], 1)
-    hi = np.stack([ix1[ii, jj], iy1[ii, jj]], 1)
-    wi, wj = _windows(lo, hi, boxes[ii]), _windows(lo, hi, boxes[jj])
-    for i, j, (a0, a1, b0, b1), (c0, c1, d0, d1) in zip(ii.tolist(), jj.tolist(), wi, wj):
+    box = np.stack([ix0[ii, jj], iy0[ii, jj], ix1[ii, jj], iy1[ii, jj]], 1)
+    wi, wj = _windows(box, boxes[ii]), _windows(box, boxes[jj])
+    for i, j, (a0, a1, a2, a3), (b0, b1, b2, b3) in zip(ii.tolist(), jj.tolist(), wi, wj):
         ci = out.get(i, crops[i])
-        both = ci[a0:a1, b0:b1] & crops[j][c0:c1, d0:d1]
+        both = ci[a1:a3, a0:a2] & crops[j][b1:b3, b0:b2]
         if np.count_nonzero(both):
             if i not in out:
                 ci = out[i] = crops[i].copy()
-            ci[a0:a1, b0:b1] &= ~both
+            ci[a1:a3, a0:a2] &= ~both
     return out
 
 
@@ -151,26 +150,24 @@ def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[t
     one new object cannot push a chain of others onto the wrong tracks just to be matched.
     Deterministic for equal inputs.
     """
-    if sim.size == 0 or not valid.any():
+    if not valid.any():
         return []
-    # only rows/cols with at least one valid pair take part (smaller problem, same optimum)
     # a valid pair alone in its row and its column interacts with no other pair: take it
     # directly (if it beats staying unmatched), and solve the rest
-    rs, cs = valid.sum(1), valid.sum(0)
-    alone = valid & (rs == 1)[:, None] & (cs == 1)[None, :]
-    out = []
-    if alone.any():
-        ar, ac = np.nonzero(alone)
-        ok = -sim[ar, ac] < cost_limit if cost_limit > 0 else np.ones(len(ar), dtype=bool)
-        out = [(int(a), int(b)) for a, b in zip(ar[ok], ac[ok])]
-        valid = valid & ~alone
-        if not valid.any():
-            return out
+    alone = valid & (valid.sum(1) == 1)[:, None] & (valid.sum(0) == 1)[None, :]
+    ar, ac = np.nonzero(alone)
+    if cost_limit > 0:
+        ok = -sim[ar, ac] < cost_limit
+        ar, ac = ar[ok], ac[ok]
+    out = list(zip(ar.tolist(), ac.tolist()))
+    valid = valid & ~alone
+    # only rows/cols with at least one valid pair take part (smaller problem, same optimum)
     rows = np.flatnonzero(valid.any(1))
+    if not len(rows):
+        return out
     cols = np.flatnonzero(valid.any(0))
-    s = sim[np.ix_(rows, cols)]
-    v = valid[np.ix_(rows, cols)]
-    cost = np.where(v, -s, INVALID)
+    v = valid[rows][:, cols]
+    cost = np.where(v, -sim[rows][:, cols], INVALID)
     if cost_limit > 0:
         n, k = cost.shape
         big = np.full((n + k, k + n), INVALID)
@@ -184,4 +181,4 @@ def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[t
     else:
         r, c = linear_sum_assignment(cost)
     keep = v[r, c]
-    return sorted(out + [(int(rows[a]), int(cols[b])) for a, b in zip(r[keep], c[keep])])
+    return sorted(out + list(zip(rows[r[keep]].tolist(), cols[c[keep]].tolist())))

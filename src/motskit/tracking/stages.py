@@ -73,6 +73,13 @@ class Dets:
     scores: np.ndarray
     emb: np.ndarray | None
 
+    def take(self, k: np.ndarray) -> "Dets":
+        """Detections k (increasing indices); all of them: self, without copies."""
+        if len(k) == len(self.areas):
+            return self
+        return Dets([self.crops[i] for i in k], self.boxes[k], self.areas[k], self.centres[k], self.scores[k],
+                    None if self.emb is None else self.emb[k])
+
 
 @dataclass
 class Refs:
@@ -93,29 +100,26 @@ class Refs:
 def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs):
     """(sim (Nd, Nt), valid (Nd, Nt), cost limit) of one stage."""
     cs, g, ap = cfg.params(cls), cfg.gate, cfg.appearance
-    nd, nt = len(d.areas), len(r.gap)
-    dist = np.sqrt(((d.centres[:, None, :] - r.centre[None, :, :]) ** 2).sum(-1))
-    dn = dist / np.maximum(r.size, 1.0)[None, :]
     emb_d = None
     if d.emb is not None and all(e is not None for e in r.emb):
         emb_d = A.embedding_distance(d.emb, np.stack(r.emb))
-    close = np.zeros((nd, nt), bool)
-    valid = np.ones((nd, nt), bool)
-    if emb_d is not None:
-        if ap.close > 0:
-            close = emb_d <= ap.close
-        if ap.max_dist > 0:
-            valid &= emb_d <= ap.max_dist
-    valid &= close | (r.gap <= cfg.lifecycle.keep_alive)[None, :]
+    # geometric gates: keep-alive, centre distance, area ratio
+    valid = np.ones((len(d.areas), len(r.gap)), bool)
+    valid &= r.gap <= cfg.lifecycle.keep_alive
     limit = cs.recovery if stage.gate == "recovery" else g.centre
     if limit > 0:
-        base = np.full(nt, limit)
-        if stage.gate == "centre" and g.new > 0:
-            base[~r.has_vel] = g.new
-        valid &= (dn <= base[None, :]) | close
+        dx = d.centres[:, 0, None] - r.centre[:, 0]  # per axis: a sum over an axis of 2 is slow
+        dy = d.centres[:, 1, None] - r.centre[:, 1]
+        dn = np.sqrt(dx * dx + dy * dy) / np.maximum(r.size, 1.0)
+        valid &= dn <= (np.where(r.has_vel, limit, g.new) if stage.gate == "centre" and g.new > 0 else limit)
     if g.area_ratio > 0:
-        ratio = d.areas[:, None] / np.maximum(r.size ** 2, 1.0)[None, :]
-        valid &= ((ratio <= g.area_ratio) & (ratio >= 1.0 / g.area_ratio)) | close
+        ratio = d.areas[:, None] / np.maximum(r.size ** 2, 1.0)
+        valid &= (ratio <= g.area_ratio) & (ratio >= 1.0 / g.area_ratio)
+    if emb_d is not None:
+        if ap.close > 0:  # a close pair skips the geometric gates
+            valid |= emb_d <= ap.close
+        if ap.max_dist > 0:
+            valid &= emb_d <= ap.max_dist
     iou = A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift, candidates=valid)
     sim = cs.emb_scale * (cs.emb_offset - (0.0 if emb_d is None else emb_d)) + cs.iou_weight * iou
     valid &= sim > cs.threshold

@@ -72,14 +72,14 @@ class Tracks:
         n = len(crops)
         first = len(self)
         cen = np.asarray(centres, np.float64).reshape(n, 2)
-        new = dict(cls=np.full(n, cls), state=np.full(n, State.TENTATIVE, np.int8), track_id=np.full(n, -1),
-                   hits=np.ones(n, np.int64), last_frame=np.full(n, t), obs=cen, pos=cen.copy(),
+        new = dict(cls=np.full(n, cls), state=np.full(n, State.TENTATIVE), track_id=np.full(n, -1), hits=np.ones(n),
+                   last_frame=np.full(n, t), obs=cen, pos=cen,
                    log_size=0.5 * np.log(np.maximum(np.asarray(areas, np.float64), 1.0)),
-                   vel=np.tile(np.zeros(2) if vel is None else np.asarray(vel, np.float64), (n, 1)),
-                   vlog=np.zeros(n), has_vel=np.full(n, vel is not None),
-                   boxes=np.asarray(boxes, np.int64).reshape(n, 4), areas=np.asarray(areas, np.int64))
-        for k in self._COLS:
-            setattr(self, k, np.concatenate([getattr(self, k), new[k].astype(getattr(self, k).dtype)]))
+                   vel=np.zeros((n, 2)) if vel is None else np.broadcast_to(np.asarray(vel, np.float64), (n, 2)),
+                   vlog=np.zeros(n), has_vel=np.full(n, vel is not None), boxes=np.reshape(boxes, (n, 4)), areas=areas)
+        for k in self._COLS:  # each column keeps its dtype
+            col = getattr(self, k)
+            setattr(self, k, np.concatenate([col, new[k]], dtype=col.dtype, casting="unsafe"))
         self.crops += list(crops)
         self.emb += list(emb) if emb is not None else [None] * n
         return np.arange(first, first + n)

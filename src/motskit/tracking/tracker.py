@@ -81,20 +81,20 @@ class Tracker:
             else:
                 crops, boxes, areas, centres = A.frame_crops(dets.bitmaps, A.boxes_of(dets), sel)
             ok = areas > 0
-            sel, crops = sel[ok], [c for c, o in zip(crops, ok) if o]
-            boxes, areas, centres = boxes[ok], areas[ok], centres[ok]
+            if not ok.all():
+                sel, crops = sel[ok], [c for c, o in zip(crops, ok) if o]
+                boxes, areas, centres = boxes[ok], areas[ok], centres[ok]
         t_feat = time.perf_counter()
         emb = None if dets.embeddings is None else np.asarray(dets.embeddings, np.float64)[sel]
-        scores = dets.scores[sel].astype(np.float64)
+        frame_dets = S.Dets(crops, boxes, areas, centres, dets.scores[sel].astype(np.float64), emb)
+        classes = dets.classes[sel]
         det_track = np.full(len(sel), -1)  # row of the track each detection went to
         self.last_stages = {}
         for c in TRACKED:
-            di = np.flatnonzero(dets.classes[sel] == c)
+            di = np.flatnonzero(classes == c)
             if not len(di) and not (self.tracks.cls == c).any():
                 continue
-            d = S.Dets([crops[k] for k in di], boxes[di], areas[di], centres[di], scores[di],
-                       None if emb is None else emb[di])
-            rows, pos = self._associate(t, c, d)
+            rows, pos = self._associate(t, c, frame_dets.take(di))
             det_track[di[pos]] = rows
         ids = self._finish(t, det_track)
         out_ids = np.full(n, -1, np.int64)
@@ -130,11 +130,18 @@ class Tracker:
                 out[int(tid)] = T.pos[k].copy()
         return out
 
-    def _refs(self, rows, centre, size) -> S.Refs:
+    def _refs(self, rows, centre, size, gap) -> S.Refs:
         T = self.tracks
-        return S.Refs(centre, size, np.round(centre - T.obs[rows]).astype(np.int64), self.frame - T.last_frame[rows],
-                      T.has_vel[rows], [T.crops[i] for i in rows], T.boxes[rows], T.areas[rows],
-                      [T.emb[i] for i in rows])
+        rl = rows.tolist()  # list indexing with plain ints
+        return S.Refs(centre, size, np.round(centre - T.obs[rows]).astype(np.int64), gap, T.has_vel[rows],
+                      [T.crops[i] for i in rl], T.boxes[rows], T.areas[rows], [T.emb[i] for i in rl])
+
+    def _predicted(self, rows, gap):
+        """(centres, sizes) of tracks `rows` at `gap` frames after their last observation."""
+        T = self.tracks
+        if self.config.motion.predict:
+            return motion.predict(T.pos[rows], T.log_size[rows], T.vel[rows], T.vlog[rows], T.has_vel[rows], gap)
+        return T.pos[rows], T.size[rows]
 
     def _associate(self, t: int, c: int, d: S.Dets):
         """Run the stages for class c, update the matched tracks, start the new ones.
@@ -142,49 +149,49 @@ class Tracker:
         cfg, T = self.config, self.tracks
         rows = np.flatnonzero(T.cls == c)
         gap = t - T.last_frame[rows]
-
-        def predicted(r):
-            if cfg.motion.predict:
-                return motion.predict(T.pos[r], T.log_size[r], T.vel[r], T.vlog[r], T.has_vel[r], t - T.last_frame[r])
-            return T.pos[r], T.size[r]
-
-        pc, psize = predicted(rows)
+        pc, psize = self._predicted(rows, gap)
         free_d = np.ones(len(d.areas), bool)
         free_t = np.ones(len(rows), bool)
         confident = d.scores >= cfg.lifecycle.birth_score
-        none = np.zeros(0, np.int64)
-        took_d, took_t, flow = [none], [none], None
-        wants = {"confident": confident, "low": ~confident, "left": np.ones_like(confident)}
+        states = T.state[rows]
+        took_d, took_t, flow = [], [], None
+        wants = {"confident": confident, "low": ~confident, "left": True}
         for stage in S.enabled(cfg, c):
             if stage.name == "compensated":  # camera motion from the confident matches moves the rest
+                if not took_d:
+                    continue  # no matches so far: no camera motion
                 flow = self._camera(rows, np.concatenate(took_d), np.concatenate(took_t), gap, pc, d, free_t)
                 if flow is None:
                     continue
-                pc[free_t], psize[free_t] = predicted(rows[free_t])
-            a = np.flatnonzero(free_d & wants[stage.dets])
-            b = np.flatnonzero(free_t & S.takes(stage, T.state[rows]))
+                pc[free_t], psize[free_t] = self._predicted(rows[free_t], gap[free_t])
             self.last_stages.setdefault(stage.name, [])
-            if not len(a) or not len(b):  # nothing to match: skip building its references
+            a = np.flatnonzero(free_d & wants[stage.dets])
+            if not len(a):  # nothing to match: skip building its references
                 continue
+            b = np.flatnonzero(free_t & S.takes(stage, states))
+            if not len(b):
+                continue
+            rb = rows[b]
             if stage.reference == "predicted":
-                ref = self._refs(rows[b], pc[b], psize[b])
+                ref = self._refs(rb, pc[b], psize[b], gap[b])
             else:
-                ref = self._refs(rows[b], T.pos[rows[b]], T.size[rows[b]])
-            sub = S.Dets([d.crops[k] for k in a], d.boxes[a], d.areas[a], d.centres[a], d.scores[a],
-                         None if d.emb is None else d.emb[a])
-            pairs = S.match(stage, cfg, c, sub, ref)
-            pa = np.array([a[i] for i, _ in pairs], np.int64)
-            pb = np.array([b[j] for _, j in pairs], np.int64)
+                ref = self._refs(rb, T.pos[rb], T.size[rb], gap[b])
+            pairs = S.match(stage, cfg, c, d.take(a), ref)
+            if not pairs:
+                continue
+            i, j = np.array(pairs, np.int64).T
+            pa, pb = a[i], b[j]
             free_d[pa] = False
             free_t[pb] = False
             took_d.append(pa)
             took_t.append(pb)
             self.last_stages[stage.name].extend(zip(pa.tolist(), T.track_id[rows[pb]].tolist()))
-        pa, pb = np.concatenate(took_d), np.concatenate(took_t)
+        pa = np.concatenate(took_d) if took_d else np.zeros(0, np.int64)
+        pb = np.concatenate(took_t) if took_t else np.zeros(0, np.int64)
         self._update(t, rows[pb], d, pa)
         born = np.flatnonzero(free_d & confident)
         new = T.add(c, t, [d.crops[k] for k in born], d.boxes[born], d.areas[born], d.centres[born],
-                    None if d.emb is None else d.emb[born], vel=flow)
+                    None if d.emb is None else d.emb[born], vel=flow) if len(born) else born
         return np.concatenate([rows[pb], new]), np.concatenate([pa, born])
 
     def _camera(self, rows, pa, pb, gap, pc, d, free_t):
@@ -225,8 +232,10 @@ class Tracker:
     def _finish(self, t: int, det_track: np.ndarray) -> np.ndarray:
         """Transition every track; ids for the newly confirmed; -> the id of each detection."""
         T, cfg = self.tracks, self.config
+        has = np.flatnonzero(det_track >= 0)
+        r = det_track[has]  # the tracks that took a detection
         matched = np.zeros(len(T), bool)
-        matched[det_track[det_track >= 0]] = True
+        matched[r] = True
         has_emb = np.fromiter((e is not None for e in T.emb), bool, len(T))
         horizon = np.where(has_emb, cfg.horizon(True), cfg.horizon(False))
         if cfg.lifecycle.lost_per_hit > 0:  # little evidence, short memory: a 1-frame false positive goes soon
@@ -235,19 +244,18 @@ class Tracker:
         for i in np.flatnonzero((T.state == State.ACTIVE) & (T.track_id < 0)):
             T.track_id[i] = self._new_id(int(T.cls[i]))
         ids = np.full(len(det_track), -1, np.int64)
-        has = det_track >= 0
-        ok = has.copy()
-        ok[has] = T.state[det_track[has]] == State.ACTIVE
-        ids[ok] = T.track_id[det_track[ok]]
-        T.keep(T.state != State.REMOVED)
+        ids[has] = np.where(T.state[r] == State.ACTIVE, T.track_id[r], -1)
+        kept = T.state != State.REMOVED
+        if not kept.all():
+            T.keep(kept)
         return ids
 
     @staticmethod
     def _disjoint(out: Detections, out_idx, sel, crops, boxes) -> Detections:
         """Resolve overlaps among the reported masks (higher score wins) on crops; masks left
         empty are dropped. Only masks that lose pixels are re-encoded."""
-        pos = {int(s): k for k, s in enumerate(sel)}
-        ks = [pos[int(i)] for i in out_idx]
+        pos = {s: k for k, s in enumerate(sel.tolist())}
+        ks = [pos[i] for i in out_idx.tolist()]
         new = A.resolve_overlaps([crops[k] for k in ks], boxes[ks], out.scores)
         if not new:
             return out
