@@ -19,6 +19,10 @@ class State(IntEnum):
     REMOVED = 3
 
 
+# the states as numpy scalars for array code: numpy compares and selects with IntEnum members ~5x slower
+TENTATIVE, ACTIVE, LOST, REMOVED = (np.int8(s) for s in State)
+
+
 def transition(state: np.ndarray, matched: np.ndarray, hits: np.ndarray, unseen: np.ndarray,
                horizon: np.ndarray, min_hits: int) -> np.ndarray:
     """Next states after a frame. matched: the track took a detection (births count as
@@ -29,8 +33,8 @@ def transition(state: np.ndarray, matched: np.ndarray, hits: np.ndarray, unseen:
     unmatched    -> TENTATIVE: REMOVED; else LOST while unseen < horizon, then REMOVED
     """
     confirmed = hits >= min_hits
-    return np.where(matched, np.where(confirmed, State.ACTIVE, State.TENTATIVE),
-                    np.where((state == State.TENTATIVE) | (unseen >= horizon), State.REMOVED, State.LOST)
+    return np.where(matched, np.where(confirmed, ACTIVE, TENTATIVE),
+                    np.where((state == TENTATIVE) | (unseen >= horizon), REMOVED, LOST)
                     ).astype(np.int8)
 
 
@@ -72,7 +76,7 @@ class Tracks:
         n = len(crops)
         first = len(self)
         cen = np.asarray(centres, np.float64).reshape(n, 2)
-        new = dict(cls=np.full(n, cls), state=np.full(n, State.TENTATIVE), track_id=np.full(n, -1), hits=np.ones(n),
+        new = dict(cls=np.full(n, cls), state=np.full(n, TENTATIVE), track_id=np.full(n, -1), hits=np.ones(n),
                    last_frame=np.full(n, t), obs=cen, pos=cen,
                    log_size=0.5 * np.log(np.maximum(np.asarray(areas, np.float64), 1.0)),
                    vel=np.zeros((n, 2)) if vel is None else np.broadcast_to(np.asarray(vel, np.float64), (n, 2)),

@@ -29,7 +29,7 @@ from motskit.tracking import association as A
 from motskit.tracking import motion, rle
 from motskit.tracking import stages as S
 from motskit.tracking.config import TrackerConfig
-from motskit.tracking.track import State, Tracks, transition
+from motskit.tracking.track import ACTIVE, REMOVED, Tracks, transition
 
 TRACKED = (CAR, PEDESTRIAN)
 
@@ -112,7 +112,7 @@ class Tracker:
     def live_ids(self) -> set[int]:
         """Ids of the confirmed tracks still matchable (active or lost)."""
         T = self.tracks
-        return {int(i) for i in T.track_id[(T.track_id >= 0) & (T.state != State.REMOVED)]}
+        return {int(i) for i in T.track_id[(T.track_id >= 0) & (T.state != REMOVED)]}
 
     def predict_centres(self, track_ids, steps: int) -> dict[int, np.ndarray]:
         """{id: (steps, 2)} centres the motion model predicts for the next `steps` frames
@@ -241,11 +241,11 @@ class Tracker:
         if cfg.lifecycle.lost_per_hit > 0:  # little evidence, short memory: a 1-frame false positive goes soon
             horizon = np.minimum(horizon, np.ceil(cfg.lifecycle.lost_per_hit * T.hits))
         T.state = transition(T.state, matched, T.hits, t - T.last_frame, horizon, cfg.lifecycle.min_hits)
-        for i in np.flatnonzero((T.state == State.ACTIVE) & (T.track_id < 0)):
+        for i in np.flatnonzero((T.state == ACTIVE) & (T.track_id < 0)):
             T.track_id[i] = self._new_id(int(T.cls[i]))
         ids = np.full(len(det_track), -1, np.int64)
-        ids[has] = np.where(T.state[r] == State.ACTIVE, T.track_id[r], -1)
-        kept = T.state != State.REMOVED
+        ids[has] = np.where(T.state[r] == ACTIVE, T.track_id[r], -1)
+        kept = T.state != REMOVED
         if not kept.all():
             T.keep(kept)
         return ids
