@@ -276,9 +276,10 @@ ROWS: list[Row] = [
         for cls in ("car", "pedestrian")
     ],
     Row(
-        what="sensitivity: pseudo-GT linked at 3 sizes (`--link-jump 3`, chosen after the rows above were seen; "
-             "nothing tuned on it), REPORT sequences (first 100 frames), HOTA mean of seeds 0-2, same four profiles",
-        file="association_link3.json",
+        what="sensitivity: the previous pseudo-GT, linked at 1 size (the seed paper's own gate; `--link-jump 1`, "
+             "run before 3 became the default; the default preset of then), REPORT sequences (first 100 frames), "
+             "HOTA mean of seeds 0-2, same four profiles",
+        file="association_link1.json",
         motskit="cars: default {dc} (of the clean oracle {fc}); pedestrians: default {dp} ({fp})",
         reference="clean oracle: cars {cc}, pedestrians {cp}; seed paper's rule: cars {pc}, pedestrians {pp}; "
                   "IoU-only Hungarian: cars {ic}, pedestrians {ip}",
@@ -292,17 +293,14 @@ ROWS: list[Row] = [
         },
     ),
     Row(
-        what="sensitivity, same run setting: BoxMOT peers (KITTI setting) on the pseudo-GT linked at 3 sizes, "
-             "HOTA mean of seeds 0-2, same four profiles",
-        file="association_link3_peers.json",
+        what="sensitivity, same pseudo-GT (1 size): BoxMOT peers, KITTI setting, HOTA mean of seeds 0-2, same four "
+             "profiles",
+        file="association_link1_peers.json",
         motskit="see the row above",
-        reference="cars: ByteTrack {btc}; BoT-SORT {boc}; BoostTrack {bsc}; HybridSORT {hyc}; pedestrians: "
-                  "ByteTrack {btp}; BoT-SORT {bop}; BoostTrack {bsp}; HybridSORT {hyp}",
-        fields={
-            f"{k}{c[0]}": (lambda x, c=c, m=m: _profiles(x, c, m + ":kitti"))
-            for k, m in (("bt", "ByteTrack"), ("bo", "BoT-SORT"), ("bs", "BoostTrack"), ("hy", "HybridSORT"))
-            for c in ("car", "pedestrian")
-        },
+        reference="cars: ByteTrack {btc}; OC-SORT {occ}; Deep OC-SORT {doc}; BoT-SORT {boc}; BoostTrack {bsc}; "
+                  "HybridSORT {hyc}; pedestrians: ByteTrack {btp}; OC-SORT {ocp}; Deep OC-SORT {dop}; BoT-SORT "
+                  "{bop}; BoostTrack {bsp}; HybridSORT {hyp}",
+        fields={f"{k}{c[0]}": f for c in ("car", "pedestrian") for k, f in _peer_fields(c, "kitti").items()},
     ),
     Row(
         what="identity switches on synthetic look-alike crossings, ground-truth masks (ids stripped), "
@@ -411,7 +409,7 @@ ROWS: list[Row] = [
     Row(
         what="SOLOv2 (`tiny`) vs Spatial Embeddings trained from scratch on the same synthetic data, {b:.0f} min "
              "each on 1 CPU thread ({si} / {ei} iterations), bundled embedder, val {nf} frames 320x96; car, "
-             "`default` tracker",
+             "`default` tracker (the preset before its re-choice of commit 212b9e9; the run takes 40 min)",
         file="segmenters.json",
         motskit="SOLOv2: sMOTSA {s_s:.1f}, Recall {s_r:.1f}, Precision {s_p:.1f}; SE: sMOTSA {e_s:.1f}, Recall "
                 "{e_r:.1f}, Precision {e_p:.1f}; ms per frame SOLOv2 {s_t:.0f}, SE network and masks {e_n:.0f} + "
