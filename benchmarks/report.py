@@ -208,7 +208,8 @@ ROWS: list[Row] = [
              "runs, wall / process CPU time)",
         file="association_timing.json",
         motskit="default, whole `update`: {bm:.2f} / {bmc:.2f} ms from bitmaps, {rl:.2f} / {rlc:.2f} ms from RLEs "
-                "(median CPU ms from bitmaps: features {f:.2f} + associate {a:.2f} + output {o:.2f})",
+                "(median ms per frame from bitmaps, wall (process CPU): features {fw:.2f} ({f:.2f}) + associate "
+                "{aw:.2f} ({a:.2f}) + output {ow:.2f} ({o:.2f}))",
         reference="PointTrack's TrackHelper procedure (spec §4: full-frame decode, mask IoU, Hungarian) from RLEs "
                   "{th:.2f} / {thc:.2f} ms ({x:.1f}x / {xc:.1f}x); BoxMOT `update`, KITTI setting, CPU ms: BoT-SORT "
                   "{bot:.2f}, ByteTrack {bt:.2f}, BoostTrack {bo:.2f}, HybridSORT {hy:.2f}",
@@ -222,6 +223,9 @@ ROWS: list[Row] = [
             "f": ("dense_timing", "default_parts_cpu_ms_median", "features"),
             "a": ("dense_timing", "default_parts_cpu_ms_median", "associate"),
             "o": ("dense_timing", "default_parts_cpu_ms_median", "output"),
+            "fw": ("dense_timing", "default_parts_ms_median", "features"),
+            "aw": ("dense_timing", "default_parts_ms_median", "associate"),
+            "ow": ("dense_timing", "default_parts_ms_median", "output"),
             "th": ("dense_timing", "ms_per_frame", "TrackHelper reference (RLE in)"),
             "thc": ("dense_timing", "cpu_ms_per_frame", "TrackHelper reference (RLE in)"),
             "x": ("dense_timing", "trackhelper_over_default_rle"),
