@@ -10,9 +10,9 @@ Every trial's rows go to benchmarks/results/tuning/trials.jsonl, one JSON object
 seed, HOTA / AssA / IDS; benchmarks/results/tuning/summary.json has the objective of each
 trial and the chosen diff. Copy the chosen values into motskit.tracking.config._DEFAULT by
 hand (the preset stays readable code) and rerun benchmarks/association.py for the report.
-The committed trials.jsonl is the run that chose today's default; its diffs name fields of the
-preset as it was then (gate.min_iou, gate.growth, similarity.centre_weight were removed after
-it, as no preset used them any more).
+The committed trials.jsonl is the run that chose today's default (against the 3-size pseudo-GT
+of benchmarks/association.py); its diffs are relative to the preset it started from, whose
+values are the `default` preset at the commit named in summary.json's run record.
 
     python benchmarks/tune_tracker.py [--max-frames 100] [--seeds 0 1 2]
 
