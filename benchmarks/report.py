@@ -280,6 +280,25 @@ ROWS: list[Row] = [
         for cls in ("car", "pedestrian")
     ],
     Row(
+        what="pedestrians, whole REPORT sequences (sensitivity: the 100-frame rows above hold ~107 pedestrian masks, "
+             "these ~7x more; same damage, seeds 0-2), HOTA per profile",
+        file="association_pedestrian_whole.json",
+        motskit="default {d}; of the clean oracle {fr}",
+        reference="clean oracle {co}; seed paper's rule {pa}; PointTrack's rule {pt}; BoxMOT, KITTI setting: "
+                  "ByteTrack {bt}, OC-SORT {oc}, Deep OC-SORT {do}, BoT-SORT {bo}, BoostTrack {bs}, HybridSORT {hy}; "
+                  "package defaults: ByteTrack {btd}, OC-SORT {ocd}, Deep OC-SORT {dod}, BoT-SORT {bod}, BoostTrack "
+                  "{bsd}, HybridSORT {hyd}",
+        fields={
+            "d": lambda x: _profiles(x, "pedestrian", "default"),
+            "fr": lambda x: _profiles(x, "pedestrian", "default", "HOTA_frac", "{:.1%}"),
+            "co": lambda x: _profiles(x, "pedestrian", "clean-oracle"),
+            "pa": lambda x: _profiles(x, "pedestrian", "paper"),
+            "pt": lambda x: _profiles(x, "pedestrian", "pointtrack"),
+            **_peer_fields("pedestrian", "kitti"),
+            **{f"{k}d": f for k, f in _peer_fields("pedestrian", "defaults").items()},
+        },
+    ),
+    Row(
         what="sensitivity: the previous pseudo-GT, linked at 1 size (the seed paper's own gate; `--link-jump 1`, "
              "run before 3 became the default; the default preset of then), REPORT sequences (first 100 frames), "
              "HOTA mean of seeds 0-2, same four profiles",
