@@ -5,9 +5,9 @@ jumps to another object. The linking rule is deliberately not a tracker's gate: 
 appearances of an id (gap g <= 10 frames) stay one tracklet when their masks overlap
 (IoU >= 0.05) or their centres of mass lie within (3 + 0.5 (g - 1)) x the larger sqrt(area)
 of the two; no velocity, no prediction (`pseudo_gt`). The 3 sizes come from the data alone
-(`--link-stats`, no tracker): PointTrack's adjacent-frame links of pedestrians all move less
-than 2 sizes, and of the car links a 3-size rule splits, nearly none (3 of 154) continues
-the id's previous displacement; at 1 size (the seed paper's own gate, used before) 279 did.
+(`--link-stats`, no tracker; results/association_links_jump*.json): a 2-size rule already
+splits no adjacent-frame pedestrian link, and of the car links a 3-size rule splits, nearly
+none (3 of 154) continues the id's previous displacement; at 1 size (the seed paper's own gate, used before) 279 did.
 
 Detections: the pseudo-GT damaged as a detector would, by one of several damage PROFILES
 (missed masks, occlusion bursts of up to 20 frames, jitter of up to 4 px with erosion /

@@ -280,8 +280,8 @@ ROWS: list[Row] = [
         for cls in ("car", "pedestrian")
     ],
     Row(
-        what="pedestrians, whole REPORT sequences (sensitivity: the 100-frame rows above hold ~107 pedestrian masks, "
-             "these ~7x more; same damage, seeds 0-2), HOTA per profile",
+        what="pedestrians, whole REPORT sequences (sensitivity: the 100-frame rows above hold few pedestrian masks; "
+             "same damage, seeds 0-2), HOTA per profile",
         file="association_pedestrian_whole.json",
         motskit="default {d}; of the clean oracle {fr}",
         reference="clean oracle {co}; seed paper's rule {pa}; PointTrack's rule {pt}; BoxMOT, KITTI setting: "
