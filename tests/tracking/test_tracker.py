@@ -432,6 +432,40 @@ def test_cost_limit_with_embeddings_leaves_a_new_object_unmatched_instead_of_a_c
         assert ids_of(out) == want
 
 
+@pytest.mark.parametrize("d,same", [(1.0, True), (1.6, False)])
+def test_cost_limit_counts_the_iou_of_a_lone_pair(d, same):
+    # one detection, one track, the same 10x10 square (IoU 1): cost D - 0.5 against the
+    # limit 1.0, so the IoU decides (D 1.0 passes only with it; D 1.6 fails even with it)
+    tr = Tracker(emb_cfg(car=dict(iou_weight=0.5), appearance=dict(cost_limit=1.0)))
+    tr.update(frame([(20, 20, 1)], emb=[[0.0, 0.0]]))
+    out = tr.update(frame([(20, 20, 1)], emb=[[d, 0.0]]))
+    assert ids_of(out) == ([1001] if same else [1002])
+
+
+def test_lazy_cost_matches_like_the_full_cost():
+    """The stage match skips the IoU of lone pairs it cannot change; on random scenes with
+    and without embeddings, thresholds that do and do not bind, its pairs equal the
+    Hungarian solve of the full cost."""
+    rng = np.random.default_rng(3)
+    presets = [cfg(gate=dict(centre=1.5)), emb_cfg(car=dict(threshold=-0.6), appearance=dict(cost_limit=0.9)),
+               emb_cfg(appearance=dict(close=0.5, max_dist=1.5, cost_limit=2.0)), load_tracker_config("pointtrack")]
+    lone_seen = 0
+    for trial in range(80):
+        c = presets[trial % len(presets)]
+        nd, nt = int(rng.integers(1, 7)), int(rng.integers(1, 7))
+        xy_d, xy_t = rng.integers(0, 40, (nd, 2)), rng.integers(0, 40, (nt, 2))
+        sq = [np.ones((10, 10), bool)] * 7
+        d = S.Dets(sq[:nd], np.c_[xy_d, xy_d + 10], np.full(nd, 100), xy_d + 4.5, np.ones(nd),
+                   rng.random((nd, 2)) * 2 if trial % 2 else None)
+        r = S.Refs(xy_t + 4.5, np.full(nt, 10.0), rng.integers(-3, 4, (nt, 2)), np.ones(nt, np.int64),
+                   np.ones(nt, bool), sq[:nt], np.c_[xy_t, xy_t + 10], np.full(nt, 100),
+                   [e for e in rng.random((nt, 2)) * 2])
+        sim, valid, limit = S.cost(S.STAGES[0], c, 1, d, r)
+        lone_seen += int(A.alone(valid).sum())
+        assert S.match(S.STAGES[0], c, 1, d, r) == A.solve(sim, valid, limit), trial
+    assert lone_seen >= 20  # the shortcut was exercised
+
+
 @pytest.mark.parametrize("d,same", [(0.5, True), (1.5, False)])
 def test_default_preset_lets_only_close_pairs_past_the_gate(d, same):
     tr = Tracker(load_tracker_config("default"))

@@ -140,6 +140,11 @@ def embedding_distance(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray
     return np.sqrt(np.maximum(d2, 0.0))
 
 
+def alone(valid: np.ndarray) -> np.ndarray:
+    """Valid pairs that are the only valid pair in their row and in their column."""
+    return valid & (valid.sum(1) == 1)[:, None] & (valid.sum(0) == 1)[None, :]
+
+
 def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[tuple[int, int]]:
     """Hungarian assignment maximising total similarity over valid pairs only.
 
@@ -154,13 +159,13 @@ def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[t
         return []
     # a valid pair alone in its row and its column interacts with no other pair: take it
     # directly (if it beats staying unmatched), and solve the rest
-    alone = valid & (valid.sum(1) == 1)[:, None] & (valid.sum(0) == 1)[None, :]
-    ar, ac = np.nonzero(alone)
+    single = alone(valid)
+    ar, ac = np.nonzero(single)
     if cost_limit > 0:
         ok = -sim[ar, ac] < cost_limit
         ar, ac = ar[ok], ac[ok]
     out = list(zip(ar.tolist(), ac.tolist()))
-    valid = valid & ~alone
+    valid = valid & ~single
     # only rows/cols with at least one valid pair take part (smaller problem, same optimum)
     rows = np.flatnonzero(valid.any(1))
     if not len(rows):

@@ -97,8 +97,12 @@ class Refs:
     emb: list
 
 
-def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs):
-    """(sim (Nd, Nt), valid (Nd, Nt), cost limit) of one stage."""
+def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs, lazy: bool = False):
+    """(sim (Nd, Nt), valid (Nd, Nt), cost limit) of one stage.
+
+    lazy: skip the mask IoU of pairs whose outcome it cannot change: alone in their row and
+    column of the gates and accepted even at IoU 0 (the solve takes such a pair directly);
+    their sim is then its value at IoU 0, a lower bound (iou_weight >= 0)."""
     cs, g, ap = cfg.params(cls), cfg.gate, cfg.appearance
     emb_d = None
     if d.emb is not None and all(e is not None for e in r.emb):
@@ -120,15 +124,23 @@ def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs):
             valid |= emb_d <= ap.close
         if ap.max_dist > 0:
             valid &= emb_d <= ap.max_dist
-    iou = A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift, candidates=valid)
-    sim = cs.emb_scale * (cs.emb_offset - (0.0 if emb_d is None else emb_d)) + cs.iou_weight * iou
+    sim = cs.emb_scale * (cs.emb_offset - (0.0 if emb_d is None else emb_d))  # at IoU 0
+    cost_limit = ap.cost_limit if emb_d is not None else 0.0
+    need = valid
+    if lazy:
+        decided = A.alone(valid) & (sim > cs.threshold)
+        if cost_limit > 0:
+            decided &= -sim < cost_limit
+        need = valid & ~decided
+    sim += cs.iou_weight * A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift,
+                                          candidates=need)
     valid &= sim > cs.threshold
-    return sim, valid, ap.cost_limit if emb_d is not None else 0.0
+    return sim, valid, cost_limit
 
 
 def match(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs) -> list[tuple[int, int]]:
     """(detection, track) pairs of one stage, indices into d and r."""
     if len(d.areas) == 0 or len(r.gap) == 0:
         return []
-    sim, valid, limit = cost(stage, cfg, cls, d, r)
+    sim, valid, limit = cost(stage, cfg, cls, d, r, lazy=True)
     return A.solve(sim, valid, limit)
