@@ -18,11 +18,17 @@ CPU the numbers say little about the paper's systems (trained for days on KITTI)
 both pipelines end to end, on equal terms, and what each stage costs here.
 
     nice -n 5 python benchmarks/segmenters.py --budget-minutes 18 --threads 1 [--work /tmp/motskit_segmenters]
+
+`--reuse` skips the data and the training when --work holds both trained models (a tracker
+change is then rerun on the same segmenters): the iterations and seconds come from each run's
+metrics.csv, and the JSON records every checkpoint's SHA-256 either way.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import hashlib
 import subprocess
 import sys
 import time
@@ -124,21 +130,8 @@ def select_operating_points(segmenters: dict, layout, seqs: list[str]) -> dict:
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--budget-minutes", type=float, default=18.0, help="training wall clock per segmenter")
-    ap.add_argument("--work", default="/tmp/motskit_segmenters")
-    ap.add_argument("--sequences", type=int, default=8)
-    ap.add_argument("--frames", type=int, default=16)
-    ap.add_argument("--size", default="320x96")
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--select-sequences", type=int, default=3, help="training sequences the operating points are chosen on")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="segmenters")
-    args = ap.parse_args()
-    torch.set_num_threads(args.threads)
-    run = H.record(args, seed=args.seed)
-    work = Path(args.work)
+def train_both(args, work: Path, data: Path):
+    """Synthetic data (once) and both segmenters trained with the same budget."""
     data = work / "synth"
     if not (data / "val.seqmap").is_file():
         subprocess.run([sys.executable, "-m", "motskit.cli.main", "synth", "--out", str(data), "--sequences",
@@ -161,6 +154,50 @@ def main() -> None:
                                 seed=args.seed, log_every=20, num_threads=args.threads),
                   data, work / "se", progress=False)
     t_se = time.time() - t0
+    return solo, t_solo, se, t_se
+
+
+def reused(run_dir: Path):
+    """A finished training run in run_dir: its final model and, from metrics.csv, its
+    iterations and seconds."""
+    ckpt = run_dir / "model_final.pt"
+    if not ckpt.is_file():
+        raise SystemExit(f"--reuse: {ckpt} not found (train first, without --reuse)")
+    with open(run_dir / "metrics.csv", newline="") as f:
+        last = list(csv.DictReader(f))[-1]
+    return {"checkpoint": ckpt, "iterations": int(last["iteration"])}, float(last["seconds"])
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--budget-minutes", type=float, default=18.0, help="training wall clock per segmenter")
+    ap.add_argument("--work", default="/tmp/motskit_segmenters")
+    ap.add_argument("--sequences", type=int, default=8)
+    ap.add_argument("--frames", type=int, default=16)
+    ap.add_argument("--size", default="320x96")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--select-sequences", type=int, default=3, help="training sequences the operating points are chosen on")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="segmenters")
+    ap.add_argument("--reuse", action="store_true", help="use the models already trained in --work")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    run = H.record(args, seed=args.seed)
+    work = Path(args.work)
+    data = work / "synth"
+    if args.reuse:
+        solo, t_solo = reused(work / "solov2")
+        se, t_se = reused(work / "se")
+    else:
+        solo, t_solo, se, t_se = train_both(args, work, data)
     from motskit.models import load_segmenter
 
     torch.set_num_threads(args.threads)
@@ -223,7 +260,9 @@ def main() -> None:
                                                             "solov2_iterations": solo["iterations"],
                                                             "solov2_seconds": t_solo,
                                                             "se_iterations": se["iterations"],
-                                                            "se_seconds": t_se},
+                                                            "se_seconds": t_se, "reused": args.reuse,
+                                                            "solov2_sha256": sha256(solo["checkpoint"]),
+                                                            "se_sha256": sha256(se["checkpoint"])},
                                                "table1": table1, "table2": table2})
 
 
