@@ -52,3 +52,51 @@ def test_cli_train_seg_spatial_embeddings(tmp_path, capsys):
                  "--out", str(tmp_path / "run"), "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "trained 1 epochs, 1 iterations" in out and (tmp_path / "run" / "model_final.pt").is_file()
+
+
+def test_network_loss_and_clustering_learn_one_frame():
+    """End to end from scratch: 120 Adam steps of the loss on one frame with a car and a
+    pedestrian, then `predict` finds both, each with its class and mask IoU >= 0.9 (a sign,
+    channel or target slip in the loss or the clustering stops this)."""
+    import numpy as np
+
+    from motskit.models.spatial_embeddings.config import SEConfig
+    from motskit.models.spatial_embeddings.loss import make_target, se_loss
+    from motskit.models.spatial_embeddings.network import BranchedERFNet
+    from motskit.models.spatial_embeddings.segmenter import SESegmenter
+    from motskit.models.spatial_embeddings.train import network_input
+
+    torch.manual_seed(0)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        h, w = 64, 128
+        img = np.full((h, w, 3), 90, np.uint8)
+        masks = np.zeros((2, h, w), bool)
+        masks[0, 20:44, 10:50] = True
+        masks[1, 12:52, 80:96] = True
+        img[masks[0]], img[masks[1]] = (40, 40, 200), (200, 160, 30)
+        cfg = SEConfig(classes=("car", "pedestrian"), pad_to=None, threshold=0.9, min_pixel=20)
+        net = BranchedERFNet(cfg.outputs)
+        net.init_output(cfg.n_sigma)
+        net.encoder.output_conv.requires_grad_(False)
+        x = network_input(torch.from_numpy(np.ascontiguousarray(img[:, :, ::-1].transpose(2, 0, 1)))[None], [(h, w)])
+        target = make_target(masks, np.array([1, 2]), (1, 2))
+        opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=2e-3)
+        losses = []
+        for _ in range(120):
+            loss = se_loss(net(x), [target], cfg.n_sigma)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(loss.item())
+        net.eval()
+        with torch.no_grad():
+            det = SESegmenter(net, cfg).predict([img])[0]
+    finally:
+        torch.set_num_threads(threads)
+    assert losses[-1] < 0.25 * losses[0]
+    bm = det.get_bitmaps()
+    for k, cls in enumerate((1, 2)):
+        iou = [(bm[j] & masks[k]).sum() / (bm[j] | masks[k]).sum() for j in range(len(det)) if det.classes[j] == cls]
+        assert max(iou, default=0.0) >= 0.9, (cls, iou)
