@@ -1,4 +1,5 @@
-"""Spatial Embeddings clustering: motskit's batched `cluster` against the straightforward
+"""Spatial Embeddings clustering: motskit's `cluster` (on the CPU its greedy walk with
+box-pruned proposal tests, on a GPU its batched rounds) against the straightforward
 per-candidate loop (`cluster_ref.cluster_reference`, one host sync per candidate seed, as
 the reference implementation loops), interleaved on the same raw maps.
 

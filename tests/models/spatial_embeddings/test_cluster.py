@@ -1,16 +1,20 @@
-"""Clustering of raw Spatial Embeddings maps: hand-made maps with known answers, and the
-batched `cluster` against the per-candidate reference loop on the same maps."""
+"""Clustering of raw Spatial Embeddings maps: hand-made maps with known answers, and both
+paths of `cluster` (the CPU walk, `_cluster_cpu`, and the batched rounds of other devices,
+`_cluster_batched`, run here on CPU tensors) against the per-candidate reference loop on the
+same maps."""
 
+import importlib
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from motskit.models.spatial_embeddings.cluster import cluster, coordinate_grid
+from motskit.models.spatial_embeddings.cluster import _cluster_batched, cluster, coordinate_grid
 from motskit.models.spatial_embeddings.cluster_ref import cluster_reference
 from motskit.models.spatial_embeddings.synthetic import synthetic_prediction
 
+cluster_mod = importlib.import_module("motskit.models.spatial_embeddings.cluster")  # the package exports the function
 H, W = 24, 48
 
 
@@ -40,10 +44,20 @@ def rect(r0, r1, c0, c1, h=H, w=W):
     return m
 
 
+def batched(pred, n_sigma=2, threshold=0.94, min_pixel=160, seed_channel=0, **kw):
+    return _cluster_batched(pred, n_sigma, threshold, min_pixel, seed_channel, **kw)
+
+
+def same(a, b):
+    return torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
+
+
 def both(pred, **kw):
+    """Both paths equal the reference; returns the CPU path's result."""
+    ref = cluster_reference(pred, **kw)
     a = cluster(pred, **kw)
-    b = cluster_reference(pred, **kw)
-    assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
+    assert same(a, ref)
+    assert same(batched(pred, **kw), ref)
     return a
 
 
@@ -158,8 +172,8 @@ def test_small_prefix_same_result():
     pred = synthetic_prediction(h=64, w=200, n_objects=6, seed=3, scatter=0.5)
     ref = cluster_reference(pred, threshold=0.8, min_pixel=20)
     for prefix in (1, 3, 17):
-        got = cluster(pred, threshold=0.8, min_pixel=20, prefix=prefix)
-        assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
+        assert same(cluster(pred, threshold=0.8, min_pixel=20, prefix=prefix), ref)
+        assert same(batched(pred, threshold=0.8, min_pixel=20, prefix=prefix), ref)
 
 
 def test_second_seed_channel_and_n_sigma_1():
@@ -177,22 +191,21 @@ def test_second_seed_channel_and_n_sigma_1():
 def test_half_precision_map_is_clustered_in_float32():
     pred = synthetic_prediction(h=48, w=160, n_objects=3, seed=1, scatter=0.1)
     half = pred.to(torch.bfloat16)
-    got = cluster(half, threshold=0.9, min_pixel=20)
     ref = cluster_reference(half.float(), threshold=0.9, min_pixel=20)
-    assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1]) and len(got[1]) > 0
+    assert same(cluster(half, threshold=0.9, min_pixel=20), ref) and len(ref[1]) > 0
+    assert same(batched(half, threshold=0.9, min_pixel=20), ref)
 
 
 @pytest.mark.parametrize("direct_seeds", [0, 80, 10 ** 9])
 def test_band_index_and_direct_paths_match_reference(direct_seeds):
-    # many visited seeds (wide scatter): 0 builds the e_x band index before the first batch,
+    # batched path; many visited seeds (wide scatter): 0 builds the e_x band index before the first batch,
     # 80 after 47 / 74 seeds were tested (state reordered mid-run), 10**9 never (all pixels tested)
     for seed, thr, mp in ((5, 0.8, 20), (6, 0.94, 40)):
         pred = synthetic_prediction(h=80, w=320, n_objects=10, seed=seed, scatter=0.6)
         st: dict = {}
         ref = cluster_reference(pred, threshold=thr, min_pixel=mp, stats=st)
         assert st["seeds"] > 20  # the case the batching is for
-        got = cluster(pred, threshold=thr, min_pixel=mp, direct_seeds=direct_seeds, prefix=64)
-        assert torch.equal(got[0], ref[0]) and torch.equal(got[1], ref[1])
+        assert same(batched(pred, threshold=thr, min_pixel=mp, direct_seeds=direct_seeds, prefix=64), ref)
 
 
 def test_exp_cutoff_is_exact_next_to_ln2():
@@ -222,3 +235,57 @@ def test_nonfinite_bandwidth_seed_is_clustered_but_rejected():
     imap, scores = both(pred, threshold=0.94, min_pixel=50)
     assert scores.tolist() == pytest.approx([0.99, 0.97], abs=1e-6)
     assert torch.equal(imap == 1, torch.from_numpy(a)) and torch.equal(imap == 2, torch.from_numpy(b))
+
+
+@pytest.mark.parametrize("tile,seg,gap", [(16, 32, 0), (16, 64, 4), (64, 16, 1)])
+def test_cpu_tiles_boxes_and_spans_match_reference(monkeypatch, tile, seg, gap):
+    # small tiles and boxes: a seed's bound meets several runs of boxes, tested as separate
+    # slices (gap 0) or merged; the slices together hold fewer pixels than the foreground
+    monkeypatch.setattr(cluster_mod, "_TILE", tile)
+    monkeypatch.setattr(cluster_mod, "_SEG", seg)
+    monkeypatch.setattr(cluster_mod, "_GAP", gap)
+    sizes = []
+    test_np = cluster_mod._test_np
+    monkeypatch.setattr(cluster_mod, "_test_np", lambda ex, *a: sizes.append(ex.size) or test_np(ex, *a))
+    for seed, thr, mp in ((5, 0.8, 20), (6, 0.94, 40), (2, 0.9, 10)):
+        pred = synthetic_prediction(h=80, w=320, n_objects=10, seed=seed, scatter=0.6, clutter=20)
+        st: dict = {}
+        ref = cluster_reference(pred, threshold=thr, min_pixel=mp, stats=st)
+        sizes.clear()
+        assert same(cluster(pred, threshold=thr, min_pixel=mp), ref) and len(ref[1]) > 0
+        assert len(sizes) > st["seeds"]  # some seed tested on more than one slice
+        assert sum(sizes) < st["seeds"] * st["foreground"] / 2
+
+
+def test_cpu_tied_seeds_in_different_tiles(monkeypatch):
+    # tiles of 16 columns: the right blob's pixels come after the left one's in the CPU pixel
+    # order, yet its first pixel is the first in row-major order among the tied seeds
+    monkeypatch.setattr(cluster_mod, "_TILE", 16)
+    a, b = rect(5, 15, 2, 20), rect(1, 11, 28, 46)
+    pred = make_map([(a, (unit(10), 9 / 1023), unit(3), 0.96), (b, (unit(36), 5 / 1023), unit(3), 0.96)])
+    imap, _ = both(pred, threshold=0.94, min_pixel=50)
+    assert torch.equal(imap == 1, torch.from_numpy(b))
+
+
+def test_exp_evaluated_without_a_cutoff(monkeypatch):
+    # a device whose exp gave no clean cut-off next to ln 2: both paths evaluate exp(-a) > 0.5
+    monkeypatch.setattr(cluster_mod, "_exp_cutoff", lambda device: None)
+    pred = synthetic_prediction(h=64, w=256, n_objects=6, seed=4, scatter=0.4)
+    imap, scores = both(pred, threshold=0.8, min_pixel=20)
+    assert len(scores) > 1
+
+
+def test_nan_embeddings_and_bandwidths_match_reference():
+    # NaN embeddings (a pixel that fails every test, also as a seed) and a NaN bandwidth:
+    # the CPU path's bounding boxes ignore them and still hold every pixel that can pass
+    pred = synthetic_prediction(h=64, w=256, n_objects=5, seed=7, scatter=0.2)
+    seeds = torch.nonzero(torch.sigmoid(pred[4]) > 0.94)
+    for k, (r, c) in enumerate(seeds[::97].tolist()):
+        pred[k % 2, r, c] = float("nan")
+    r, c = seeds[len(seeds) // 2].tolist()
+    pred[2, r, c] = float("nan")
+    pred[4, r, c] = 9.0  # the top seed: its proposal is empty
+    st: dict = {}
+    imap, scores = both(pred, threshold=0.9, min_pixel=20)
+    cluster_reference(pred, threshold=0.9, min_pixel=20, stats=st)
+    assert len(scores) > 1 and st["seeds"] > len(scores)

@@ -1,47 +1,68 @@
 """Spatial Embeddings inference: the raw (2 + n_sigma + classes, H, W) map -> instances
 (shared/spec/spatial_embeddings.md §2), the same instances as the specified greedy
-procedure (cluster_ref.cluster_reference), computed in a few batched rounds.
+procedure (cluster_ref.cluster_reference). Two paths: on the CPU, the greedy walk itself on
+numpy arrays of the foreground pixels (_cluster_cpu: no host sync to save there); on other
+devices, batched rounds of tensor ops with a few host syncs per round and none per seed
+(_cluster_batched).
 
-Why rounds give the same result. The greedy procedure visits seeds in descending seed
-order among unclustered pixels, and every visited seed marks its whole proposal clustered,
-accepted or not. So the sequence of visited seeds depends only on which candidate pixels
-(seed >= threshold) fall in which proposals, never on the accept decisions.
+The CPU walk. Candidates (seed >= threshold) are ranked `prefix` at a time (a partition,
+then a sort of those few by seed, ties by row-major index as argmax breaks them); the walk
+visits the next one not clustered yet, marks it clustered, tests its proposal, applies the
+accept rule (more than min_pixel pixels, more than half unclustered) and marks the proposal
+clustered, until at most min_pixel pixels are unclustered or no candidate is left, exactly
+the reference's loop. A seed is tested only on the pixels its proposal can hold: the
+foreground pixels are ordered tile by tile (256 columns, row-major inside a tile), runs of
+1024 of them keep the bounding box of their embeddings, and a seed tests the runs whose box
+meets its bound |e - c| < 1.001 / sqrt(s) + 1e-6 per axis (its term alone must stay below
+the cut-off, < 1), as a few slices. The instance ids go into an int32 array by an
+elementwise max (ids grow along the walk, so the later instance overwrites).
 
-A round takes the first still-unclustered candidates in seed order (ties: row-major, as
-argmax; at most `prefix`, by top-k on a unique integer key), computes their mutual
-coverage (one prefix x prefix tensor op) and reads off the chain of visited seeds on the
-host: the first candidate, then the first one not covered by an earlier chain member, ...
-(exact inside the prefix; a prefix fully covered ends the round). The chain is processed
-in batches of up to 23 seeds: each batch's proposals are tested as tensor ops, (K, N) 0/1
-floats, and two matrix-vector products with powers of two turn them into per-pixel codes
-that are exact float32 integers: seed j of the batch as 2^(22 - j) plus 2^23 for pixels
-clustered earlier, so the float's exponent field (one shift) is the first seed clustering
-the pixel, and a bincount of it gives every seed's unclustered count at its turn (the
-accept rule: more than min_pixel pixels, more than half unclustered; the stop rule: at most
-min_pixel unclustered, both applied on the host to the k numbers); and the accepted seeds
-as 2^j, whose exponent field is the last accepted proposal holding the pixel (ids grow
-along the chain, so it overwrites what the pixel held: an elementwise max). Host syncs: a
-few per round and batch, none per seed.
+Why the batched rounds give the same result. The greedy procedure visits seeds in
+descending seed order among unclustered pixels, and every visited seed marks its whole
+proposal clustered, accepted or not. So the sequence of visited seeds depends only on which
+candidate pixels fall in which proposals, never on the accept decisions. A round takes the
+first still-unclustered candidates in seed order (ties: row-major, as argmax; at most
+`prefix`, by top-k on a unique integer key), computes their mutual coverage (one prefix x
+prefix tensor op) and reads off the chain of visited seeds on the host: the first
+candidate, then the first one not covered by an earlier chain member, ... (exact inside the
+prefix; a prefix fully covered ends the round). The chain is processed in batches of up to
+23 seeds: each batch's proposals are tested as tensor ops, (K, N) 0/1 floats, and two
+matrix-vector products with powers of two turn them into per-pixel codes that are exact
+float32 integers: seed j of the batch as 2^(22 - j) plus 2^23 for pixels clustered earlier,
+so the float's exponent field (one shift) is the first seed clustering the pixel, and a
+bincount of it gives every seed's unclustered count at its turn (the accept and stop rules
+are applied on the host to the k numbers); and the accepted seeds as 2^j, whose exponent
+field is the last accepted proposal holding the pixel (an elementwise max). Only when a
+round's chain brings the seeds tested past `direct_seeds`, or is itself at least half that
+long, are the foreground pixels reordered by e_x bin (an index built once per map), so that
+each later seed is tested on the pixels of its e_x band only (a slice).
 
-Where the time goes (1 CPU thread, KITTI-size maps): with few seeds the fixed per-map
-work dominates, so it is kept to a few passes over the foreground pixels: the foreground
-index comes first (seed logit > 0, a superset of sigmoid > 0.5; numpy's compare and
-flatnonzero on the CPU, 4-5x faster than torch's there), and tanh, sigmoid and the grid
-are evaluated on the foreground pixels only, with the same elementwise float32 arithmetic as the
-full-map reference. The proposal test exp(-a) > 0.5 is a < t for the float32 cut-off t of
-this device's exp, found once per device by evaluating exp on the float32 values next to
-ln 2 (vectorised and scalar code paths; if they disagreed or were not monotonic there, the
-test would evaluate exp). Only when a round's chain brings the seeds tested past
-`direct_seeds`, or is itself at least half that long, are the foreground pixels reordered
-by e_x bin (an index built once per map, at the start of a round), so that each later
-seed is tested on the pixels of its e_x band only (a slice; a pixel outside it cannot
-pass); maps with a handful of seeds test every foreground pixel and never pay for that
-index. The reference and this function share
-`relabel` (a bincount of the ids).
+Both paths evaluate tanh, sigmoid and the grid on the foreground pixels only (seed logit >
+0, a superset of sigmoid > 0.5), with the same elementwise float32 arithmetic as the
+full-map reference, and test exp(-a) > 0.5 as a < t for the float32 cut-off t of this
+device's exp, found once per device by evaluating exp on the float32 values next to ln 2
+(vectorised and scalar code paths; if they disagreed or were not monotonic there, the test
+would evaluate exp).
+
+Where the time goes (CPU path, 1 thread, the 375 x 1242 maps of benchmarks/se_clustering.py,
+min of 40 calls at a quiet moment; this machine's speed varies by up to 1.7x from run to
+run, the reference's alike): with 4 seeds visited (59k foreground pixels) 2.6 ms, of which
+the work on every foreground pixel is 1.9 ms: foreground index 0.43 (compare 0.10, the
+tile-ordered indices 0.33), tanh 0.42, the gathers of seed logits + sigmoid 0.15,
+embeddings 0.25 and grid 0.24, the output map (zeros 0.20, scatter 0.12); the walk itself
+is 0.5 ms (two rankings of candidates, 4 tests). With 22 seeds (125k pixels) 6.9 ms: 4.1
+fixed, 2.7 the walk (about 0.12 ms a seed, a test on about a quarter of the pixels). In one
+interleaved run the previous single path (batched rounds on the CPU too) took 8.2 / 24.0 ms
+on these two maps, this one 4.6 / 10.5 (the reference 37 / 147): it tested every
+foreground pixel against each seed up to the band index and paid torch's per-op overhead
+on small tensors at every round and batch. The reference and this module share
+`coordinate_grid` and `relabel` (the CPU path renumbers with numpy's bincount, the same
+rule).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -193,12 +214,13 @@ class _BandIndex:
     [starts[b_lo], ends[b_hi]) of that order."""
 
     def __init__(self, ex: torch.Tensor):
-        lo, hi = torch.aminmax(ex)
+        finite = torch.isfinite(ex)
+        lo, hi = torch.aminmax(ex if bool(finite.all()) else ex[finite]) if bool(finite.any()) else (0.0, 0.0)
         self.lo = float(lo)
         self.scale = (_BINS - 1) / max(float(hi) - self.lo, 1e-12)
         # ex - lo >= 0, so truncation is floor; float32 rounding moves a value by far less
-        # than the one-bin margin of `band`
-        bins = (ex - self.lo).mul_(self.scale).clamp_(max=_BINS - 1).to(torch.int16)
+        # than the one-bin margin of `band`; a NaN embedding (it passes no test) goes to bin 0
+        bins = torch.nan_to_num((ex - self.lo).mul_(self.scale), nan=0.0).clamp_(0, _BINS - 1).to(torch.int16)
         self.perm = torch.sort(bins, stable=True).indices
         counts = torch.bincount(bins, minlength=_BINS)
         self.ends = torch.cumsum(counts, 0)
@@ -210,6 +232,8 @@ class _BandIndex:
         1 / sqrt(s_x); widened by a relative and absolute margin and one bin each side."""
         r = torch.nan_to_num(torch.rsqrt(sx.to(torch.float64)), nan=float("inf"), posinf=float("inf")) * 1.001 + 1e-6
         c = cx.to(torch.float64)
+        r = torch.where(torch.isnan(c), float("inf"), r)  # a NaN centre: the whole order (it holds its seed)
+        c = torch.nan_to_num(c, nan=0.0)
 
         def bin_of(v):
             return ((v - self.lo) * self.scale).floor().clamp(0, _BINS - 1).to(torch.int64)
@@ -252,21 +276,174 @@ def _bit_index(x: torch.Tensor) -> torch.Tensor:
     return (torch.frexp(x.to(torch.float32)).exponent - 1).clamp_(min=0).to(torch.int64)
 
 
+# ---------------------------------------------------------------------------------------------
+# CPU path: the greedy walk itself, on numpy views of the foreground arrays
+
+_TILE = 256  # columns per tile of the CPU pixel order
+_SEG = 1024  # pixels per bounding box of the CPU path
+_GAP = 4  # boxes: runs of boxes to test closer than this are tested as one slice
+
+
+@functools.lru_cache(maxsize=4)
+def _cpu_layout(h: int, w: int, tile: int) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
+    """(h, w) flat pixel ids, the coordinate grid as (h * w) pairs (x, y) of float32 (one
+    8-byte gather per pixel), and the column tiles."""
+    ids = np.arange(h * w).reshape(h, w)
+    grid = np.ascontiguousarray(coordinate_grid(h, w).reshape(2, -1).numpy().T).view(np.int64).reshape(-1)
+    ids.flags.writeable = grid.flags.writeable = False
+    return ids, grid, [(a, min(a + tile, w)) for a in range(0, w, tile)]
+
+
+def _test_np(ex: np.ndarray, ey: np.ndarray, cx, cy, sx, sy, cut: float | None) -> np.ndarray:
+    """_proposal_test for one seed on numpy float32 arrays (bool); the same float32 operations."""
+    a = np.subtract(ex, cx)
+    np.multiply(a, a, out=a)
+    np.multiply(a, sx, out=a)
+    b = np.subtract(ey, cy)
+    np.multiply(b, b, out=b)
+    np.multiply(b, sy, out=b)
+    np.add(a, b, out=a)
+    if cut is not None:
+        return np.less(a, cut)
+    return (torch.from_numpy(a).clamp_(max=1.0).neg_().exp_() > 0.5).numpy()
+
+
+def _reach(s: float) -> float:
+    """A bound on |e - c| along an axis of bandwidth s for a pixel that passes: its term alone
+    must stay below the cut-off (< 1), s (e - c)^2 < 1, widened by a relative and absolute
+    margin; inf for s = 0 (no bound), NaN for a NaN s (no pixel passes)."""
+    return 1.001 / math.sqrt(s) + 1e-6 if s > 0 else (math.inf if s == 0 else math.nan)
+
+
+@np.errstate(invalid="ignore", over="ignore")  # 0 * inf and inf * 0 bandwidths: NaN, as in the reference
+def _cluster_cpu(prediction: torch.Tensor, n_sigma: int, threshold: float, min_pixel: int, seed_channel: int,
+                 prefix: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
+    """`cluster` for a CPU map: the reference's greedy loop, one visited seed at a time (no
+    host sync to save on the CPU) on the foreground pixels only, each seed tested on the
+    pixels of the bounding boxes its own bound meets. Arguments are checked by `cluster`."""
+    _, h, w = prediction.shape
+    flat = prediction.detach().reshape(prediction.shape[0], -1)
+    logit = flat[2 + n_sigma + seed_channel].to(torch.float32).numpy()
+    ids, grid, tiles = _cpu_layout(h, w, _TILE)
+    fg = logit.reshape(h, w) > 0
+    # foreground pixels tile by tile (row-major inside a tile), so that a run of _SEG pixels
+    # holds a compact patch of the image and its embeddings' bounding box stays small
+    idx = np.concatenate([ids[:, a:b][fg[:, a:b]] for a, b in tiles]) if len(tiles) > 1 else ids[fg]
+    seed = torch.sigmoid_(torch.from_numpy(logit.take(idx))).numpy()
+    if idx.size and seed.min() <= 0.5:  # sigmoid of a tiny positive logit rounds to 0.5
+        keep = seed > 0.5
+        idx, seed = idx[keep], seed[keep]
+    n = idx.size
+    cpos = np.flatnonzero(seed >= threshold) if n > min_pixel else idx[:0]  # candidate seeds
+    if cpos.size == 0:
+        return torch.zeros((h, w), dtype=torch.int64), torch.zeros(0, dtype=torch.float32)
+    cval = seed.take(cpos)
+    e = flat[0:2].to(torch.float32).numpy().take(idx, axis=1)
+    torch.tanh_(torch.from_numpy(e))
+    e += grid.take(idx).view(np.float32).reshape(-1, 2).T  # (2, n) embeddings: the reference's tanh(.) + grid
+    ex, ey = e[0], e[1]
+    seg, gap = _SEG, _GAP
+    starts = np.arange(0, n, seg)
+    box = np.stack([np.fmax.reduceat(ex, starts), -np.fmin.reduceat(ex, starts),  # NaN ignored
+                    np.fmax.reduceat(ey, starts), -np.fmin.reduceat(ey, starts)])
+    edge = np.zeros(starts.size + 2, dtype=bool)
+    sig = flat[2:2 + n_sigma].to(torch.float32).numpy()
+    cut = _exp_cutoff("cpu")
+    clustered = np.zeros(n, dtype=bool)
+    inst = np.zeros(n, dtype=np.int32)
+    n_left, next_id, overwrites = n, 1, False
+    scores: list[float] = []
+    pre, p, first = cpos[:0], 0, True
+    while n_left > min_pixel:
+        if p < pre.size and clustered[pre[p]]:
+            rest = np.flatnonzero(~clustered.take(pre[p:]))
+            p = p + int(rest[0]) if rest.size else pre.size
+        if p == pre.size:  # the next `prefix` unclustered candidates in seed order (ties: row-major)
+            if not first:
+                alive = ~clustered.take(cpos)
+                cpos, cval = cpos[alive], cval[alive]
+                if cpos.size == 0:
+                    break
+            first = False
+            m = min(prefix, cpos.size)
+            rank = cval.view(np.int32)  # seeds are positive floats: their bits sort as they do
+            sel = np.flatnonzero(rank >= np.partition(rank, rank.size - m)[rank.size - m])
+            sel = sel[np.lexsort((idx.take(cpos.take(sel)), -rank.take(sel)))]
+            pre, pre_val, p = cpos.take(sel), cval.take(sel), 0
+            pre_s = torch.exp(torch.from_numpy(sig.take(idx.take(pre), axis=1) * np.float32(10))).numpy()
+            continue
+        i, value, sx, sy = pre[p], pre_val[p], pre_s[0, p], pre_s[-1, p]  # n_sigma 1: both axes
+        p += 1
+        clustered[i] = True  # a visited seed is clustered, in its proposal or not
+        n_left -= 1
+        cx, cy = ex[i], ey[i]
+        fx, fy, rx, ry = float(cx), float(cy), _reach(float(sx)), _reach(float(sy))
+        edge[1:-1] = (box > np.array([[fx - rx], [-fx - rx], [fy - ry], [-fy - ry]])).all(0)
+        flips = np.flatnonzero(edge[1:] != edge[:-1]).tolist()  # runs of boxes met: [start, end) pairs
+        spans: list[list[int]] = []
+        for k in range(0, len(flips), 2):
+            if spans and flips[k] - spans[-1][1] <= gap:
+                spans[-1][1] = flips[k + 1]
+            else:
+                spans.append([flips[k], flips[k + 1]])
+        tested, n_prop, n_new = [], 0, 0
+        for b0, b1 in spans:
+            lo, hi = b0 * seg, min(b1 * seg, n)
+            passes = _test_np(ex[lo:hi], ey[lo:hi], cx, cy, sx, sy, cut)
+            n_prop += np.count_nonzero(passes)
+            n_new += np.count_nonzero(passes > clustered[lo:hi])
+            tested.append((lo, hi, passes))
+        accept = n_prop > min_pixel and 2 * n_new > n_prop
+        if accept:
+            # pixels clustered before in the proposal, besides the seed (an accepted seed is in it)
+            overwrites = overwrites or n_prop > n_new + 1
+            scores.append(float(value))
+        for lo, hi, passes in tested:
+            if accept:  # ids grow along the walk: the later instance overwrites
+                held = inst[lo:hi]
+                np.maximum(held, np.multiply(passes.view(np.uint8), next_id, dtype=np.int32), out=held)
+            clustered[lo:hi] |= passes
+        next_id += accept
+        n_left -= n_new
+    sc = np.asarray(scores, dtype=np.float32)
+    if overwrites:  # ids left without pixels are dropped, the rest renumbered (as relabel)
+        present = np.bincount(inst, minlength=next_id)[1:] > 0
+        if not present.all():
+            lut = np.zeros(next_id, dtype=np.int32)
+            lut[1:][present] = np.arange(1, int(present.sum()) + 1)
+            inst, sc = lut.take(inst), sc[present]
+    out = np.zeros(h * w, dtype=np.int64)
+    out[idx] = inst.astype(np.int64)
+    return torch.from_numpy(out).view(h, w), torch.from_numpy(sc)
+
+
 @torch.no_grad()
 def cluster(prediction: torch.Tensor, n_sigma: int = 2, threshold: float = 0.94, min_pixel: int = 160,
-            seed_channel: int = 0, prefix: int = 512, direct_seeds: int = _DIRECT_SEEDS
+            seed_channel: int = 0, prefix: int | None = None, direct_seeds: int = _DIRECT_SEEDS
             ) -> tuple[torch.Tensor, torch.Tensor]:
     """(2 + n_sigma + classes, H, W) raw network output of one image (on any device) ->
     (instance map (H, W) int64 on that device, 0 = background, ids 1..n in the order the
     instances were found; scores (n,) float32, the seed value of each). seed_channel picks
-    the class. Same instances as `cluster_ref.cluster_reference`. prefix (candidates per
-    round) and direct_seeds (seeds tested on all foreground pixels before the e_x band
+    the class. Same instances as `cluster_ref.cluster_reference`. A CPU map takes the
+    sequential walk (_cluster_cpu), any other device the batched rounds (_cluster_batched).
+    prefix (candidates ranked at a time; default 256 on the CPU, 512 batched) and
+    direct_seeds (batched path: seeds tested on all foreground pixels before the e_x band
     index is built; also built for a round whose chain has half as many) only trade speed."""
     if n_sigma not in (1, 2):
         raise ValueError(f"n_sigma must be 1 or 2 (2-d embeddings), got {n_sigma}")
     if prediction.dim() != 3 or prediction.shape[0] < 3 + n_sigma + seed_channel:
         raise ValueError(f"prediction of shape {tuple(prediction.shape)} has no seed channel {seed_channel} "
                          f"after 2 + {n_sigma} embedding channels")
+    if prediction.device.type == "cpu":
+        return _cluster_cpu(prediction, n_sigma, threshold, min_pixel, seed_channel, prefix or 256)
+    return _cluster_batched(prediction, n_sigma, threshold, min_pixel, seed_channel, prefix or 512, direct_seeds)
+
+
+@torch.no_grad()
+def _cluster_batched(prediction: torch.Tensor, n_sigma: int, threshold: float, min_pixel: int, seed_channel: int,
+                     prefix: int = 512, direct_seeds: int = _DIRECT_SEEDS) -> tuple[torch.Tensor, torch.Tensor]:
+    """`cluster` in batched rounds of tensor ops, a few host syncs per round and none per
+    seed (any device; the path of non-CPU maps). Arguments are checked by `cluster`."""
     _, h, w = prediction.shape
     dev = prediction.device
     flat = prediction.detach().reshape(prediction.shape[0], -1)
@@ -323,8 +500,8 @@ def cluster(prediction: torch.Tensor, n_sigma: int = 2, threshold: float = 0.94,
         ss = torch.exp(sp * 10).T.expand(m, 2).contiguous()  # (M, 2) bandwidths (n_sigma 1: both axes)
         cov = _proposal_test(ep, cs, ss, cut) > 0
         cov.diagonal().fill_(True)  # a seed is marked clustered itself
-        # a seed with a finite bandwidth is in its own proposal (a = 0); one without may not be
-        own_ok = bool(torch.isfinite(ss).all())
+        # a seed with a finite centre and bandwidth is in its own proposal (a = 0); others may not be
+        own_ok = bool(torch.isfinite(ss).all()) and bool(torch.isfinite(cs).all())
         chain = _chain(cov.cpu().numpy(), m)  # host sync: the visited seeds of this prefix, in order
         size = min(prefix, max(256, 4 * len(chain)))
         if index is None and (tested + len(chain) > direct_seeds or 2 * len(chain) >= direct_seeds):
