@@ -454,7 +454,8 @@ ROWS: list[Row] = [
              "with false-positive speckles), threshold 0.94, min_pixel 160, 1 thread, {rep} interleaved rounds, "
              "load {l0:.1f}",
         file="se_clustering.json",
-        motskit="batched `cluster`: {ms} ms (min); identical instance maps and scores on {same} of {n} maps",
+        motskit="`cluster` (CPU path: greedy walk, box-pruned tests): {ms} ms (min); identical instance maps "
+                "and scores on {same} of {n} maps",
         reference="per-candidate loop (spec §2, one host sync per candidate): {rms} ms; ratio {x} "
                   "(wall min; CPU time {xc})",
         fields={
