@@ -432,7 +432,7 @@ ROWS: list[Row] = [
     Row(
         what="SOLOv2 (`tiny`) vs Spatial Embeddings trained from scratch on the same synthetic data, {b:.0f} min "
              "each on 1 CPU thread ({si} / {ei} iterations), bundled embedder, val {nf} frames 320x96; car, "
-             "`default` tracker (trained once; the tracking rerun on the same two checkpoints with `--reuse`)",
+             "`default` tracker (load ~1-2)",
         file="segmenters.json",
         motskit="SOLOv2: sMOTSA {s_s:.1f}, Recall {s_r:.1f}, Precision {s_p:.1f}; SE: sMOTSA {e_s:.1f}, Recall "
                 "{e_r:.1f}, Precision {e_p:.1f}; ms per frame SOLOv2 {s_t:.0f}, SE network and masks {e_n:.0f} + "
