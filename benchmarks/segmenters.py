@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import hashlib
 import subprocess
 import sys
 import time
@@ -38,6 +37,7 @@ import numpy as np
 import torch
 
 import _harness as H
+from motskit.app.zoo import sha256
 from motskit.data import kitti_mots as km
 from motskit.eval import evaluate, load_for_eval
 from motskit.models.pointtrack import load_embedder
@@ -166,14 +166,6 @@ def reused(run_dir: Path):
     with open(run_dir / "metrics.csv", newline="") as f:
         last = list(csv.DictReader(f))[-1]
     return {"checkpoint": ckpt, "iterations": int(last["iteration"])}, float(last["seconds"])
-
-
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def main() -> None:
