@@ -337,6 +337,21 @@ def test_embedding_memory_is_an_ema():
     np.testing.assert_allclose(tr.tracks.emb[0], [0.0, 1.0])
 
 
+def test_has_emb_column_follows_the_embeddings():
+    """Tracks.has_emb (the horizon reads it) is emb[k] is not None after births, updates and
+    removals, also for a track born without an embedding that later gets one."""
+    tr = Tracker(cfg(gate=dict(centre=1.0), lifecycle=dict(keep_alive=2)))
+    seq = [frame([(20, 20, 1), (60, 20, 1)]), frame([(20, 20, 1), (60, 20, 1), (20, 40, 1)], emb=[[1.0, 0.0]] * 3),
+           frame([(20, 40, 1)], emb=[[0.0, 1.0]]), frame([]), frame([(20, 40, 1), (100, 40, 1)]), frame([]), frame([])]
+    seen = []
+    for k, f in enumerate(seq):
+        tr.update(f)
+        T = tr.tracks
+        assert T.has_emb.tolist() == [e is not None for e in T.emb], k
+        seen.append(sorted(set(T.has_emb.tolist())))
+    assert seen[:2] == [[False], [True]] and seen[4] == [False, True]  # births without, updates with, a mix
+
+
 def test_deterministic_and_reset():
     rng = np.random.default_rng(3)
     frames = []
@@ -463,6 +478,10 @@ def test_lazy_cost_matches_like_the_full_cost():
         sim, valid, limit = S.cost(S.STAGES[0], c, 1, d, r)
         lone_seen += int(A.alone(valid).sum())
         assert S.match(S.STAGES[0], c, 1, d, r) == A.solve(sim, valid, limit), trial
+        # the first gates handed in (as the tracker does) give the same cost
+        near = S.near(S.STAGES[0], c, 1, d.centres, r.centre, r.size, r.has_vel, r.gap)
+        sim2, valid2, _ = S.cost(S.STAGES[0], c, 1, d, r, gates=near)
+        assert np.array_equal(sim, sim2) and np.array_equal(valid, valid2), trial
     assert lone_seen >= 20  # the shortcut was exercised
 
 

@@ -15,7 +15,9 @@ from scipy.optimize import linear_sum_assignment
 from motskit.data import masks as mk
 
 INVALID = 1e9
-_XYXY = [0, 1, 0, 1]  # (x, y) columns repeated: a shift or corner (x, y) applied to both corners of a box
+# (x, y) columns repeated: a shift or corner (x, y) applied to both corners of a box (an array: a list
+# index is converted on every use)
+_XYXY = np.array([0, 1, 0, 1])
 
 
 def frame_crops(bitmaps: np.ndarray, boxes: np.ndarray, index=None):
@@ -84,7 +86,7 @@ def pairwise_iou(crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=N
     bb = boxes_b[jj]
     # box overlaps of the pairs, only where the boxes intersect
     box = np.concatenate([np.maximum(ba[:, :2], bb[:, :2]), np.minimum(ba[:, 2:], bb[:, 2:])], 1)
-    hit = (box[:, 2:] > box[:, :2]).all(1)
+    hit = (box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])  # (cheaper than .all(1) on a (P, 2) array)
     if not hit.any():
         return out
     ii, jj, box = ii[hit], jj[hit], box[hit]
@@ -142,7 +144,8 @@ def embedding_distance(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray
 
 def alone(valid: np.ndarray) -> np.ndarray:
     """Valid pairs that are the only valid pair in their row and in their column."""
-    return valid & (valid.sum(1) == 1)[:, None] & (valid.sum(0) == 1)[None, :]
+    # np.add.reduce: the sums of .sum(), without its Python wrapper (a few us on each call)
+    return valid & (np.add.reduce(valid, 1) == 1)[:, None] & (np.add.reduce(valid, 0) == 1)[None, :]
 
 
 def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[tuple[int, int]]:

@@ -29,7 +29,8 @@ def predict(pos, log_size, vel, vlog, has_vel, gap):
     g = np.asarray(gap, np.float64)
     v = np.where(has_vel[:, None], vel, 0.0)
     r = np.where(has_vel, vlog, 0.0)
-    return pos + v * g[:, None], np.exp(log_size + np.clip(r * g, -MAX_SCALE_LOG, MAX_SCALE_LOG))
+    # np.minimum(np.maximum()): np.clip's values without its Python wrapper (a few us per call)
+    return pos + v * g[:, None], np.exp(log_size + np.minimum(np.maximum(r * g, -MAX_SCALE_LOG), MAX_SCALE_LOG))
 
 
 def update(pos, log_size, vel, vlog, has_vel, z, z_log, gap, momentum: float):

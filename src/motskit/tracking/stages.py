@@ -97,26 +97,34 @@ class Refs:
     emb: list
 
 
-def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs, lazy: bool = False):
+def near(stage: Stage, cfg: TrackerConfig, cls: int, centres, centre, size, has_vel, gap) -> np.ndarray:
+    """The keep-alive and centre distance gates (Nd, Nt) of detections at `centres` and
+    references at `centre` with `size`, `has_vel` and `gap` (the first gates of `cost`)."""
+    g = cfg.gate
+    alive = gap <= cfg.lifecycle.keep_alive
+    limit = cfg.params(cls).recovery if stage.gate == "recovery" else g.centre
+    if limit <= 0:
+        return np.repeat(alive[None, :], len(centres), axis=0)
+    dx = centres[:, 0, None] - centre[:, 0]  # per axis: a sum over an axis of 2 is slow
+    dy = centres[:, 1, None] - centre[:, 1]
+    dn = np.sqrt(dx * dx + dy * dy) / np.maximum(size, 1.0)
+    return (dn <= (np.where(has_vel, limit, g.new) if stage.gate == "centre" and g.new > 0 else limit)) & alive
+
+
+def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs, lazy: bool = False, gates=None):
     """(sim (Nd, Nt), valid (Nd, Nt), cost limit) of one stage.
 
     lazy: skip the mask IoU of pairs whose outcome it cannot change: alone in their row and
     column of the gates and accepted even at IoU 0 (the solve takes such a pair directly);
-    their sim is then its value at IoU 0, a lower bound (iou_weight >= 0)."""
+    their sim is then its value at IoU 0, a lower bound (iou_weight >= 0).
+    gates: `near` of d and r where the caller has it already."""
     cs, g, ap = cfg.params(cls), cfg.gate, cfg.appearance
     emb_d = None
     if d.emb is not None and all(e is not None for e in r.emb):
         emb_d = A.embedding_distance(d.emb, np.stack(r.emb))
     # geometric gates: keep-alive, centre distance, area ratio
-    valid = np.ones((len(d.areas), len(r.gap)), bool)
-    valid &= r.gap <= cfg.lifecycle.keep_alive
-    limit = cs.recovery if stage.gate == "recovery" else g.centre
-    if limit > 0:
-        dx = d.centres[:, 0, None] - r.centre[:, 0]  # per axis: a sum over an axis of 2 is slow
-        dy = d.centres[:, 1, None] - r.centre[:, 1]
-        dn = np.sqrt(dx * dx + dy * dy) / np.maximum(r.size, 1.0)
-        valid &= dn <= (np.where(r.has_vel, limit, g.new) if stage.gate == "centre" and g.new > 0 else limit)
-    if g.area_ratio > 0:
+    valid = near(stage, cfg, cls, d.centres, r.centre, r.size, r.has_vel, r.gap) if gates is None else gates.copy()
+    if g.area_ratio > 0 and valid.any():
         ratio = d.areas[:, None] / np.maximum(r.size ** 2, 1.0)
         valid &= (ratio <= g.area_ratio) & (ratio >= 1.0 / g.area_ratio)
     if emb_d is not None:
@@ -124,23 +132,27 @@ def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs, lazy: boo
             valid |= emb_d <= ap.close
         if ap.max_dist > 0:
             valid &= emb_d <= ap.max_dist
-    sim = cs.emb_scale * (cs.emb_offset - (0.0 if emb_d is None else emb_d))  # at IoU 0
+    sim0 = cs.emb_scale * (cs.emb_offset - (0.0 if emb_d is None else emb_d))  # at IoU 0 (a scalar without embeddings)
     cost_limit = ap.cost_limit if emb_d is not None else 0.0
     need = valid
-    if lazy:
-        decided = A.alone(valid) & (sim > cs.threshold)
+    if lazy and valid.any():  # (no valid pair, as in most later stages: nothing to decide)
+        decided = A.alone(valid) & (sim0 > cs.threshold)
         if cost_limit > 0:
-            decided &= -sim < cost_limit
+            decided &= -sim0 < cost_limit
         need = valid & ~decided
-    sim += cs.iou_weight * A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift,
-                                          candidates=need)
-    valid &= sim > cs.threshold
+    if need.any():
+        sim = sim0 + cs.iou_weight * A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift,
+                                                    candidates=need)
+        valid &= sim > cs.threshold
+    else:  # no IoU to add: the sim at IoU 0 everywhere
+        sim = np.full(valid.shape, sim0)
+        valid &= sim0 > cs.threshold
     return sim, valid, cost_limit
 
 
-def match(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs) -> list[tuple[int, int]]:
-    """(detection, track) pairs of one stage, indices into d and r."""
+def match(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs, gates=None) -> list[tuple[int, int]]:
+    """(detection, track) pairs of one stage, indices into d and r (gates: as in `cost`)."""
     if len(d.areas) == 0 or len(r.gap) == 0:
         return []
-    sim, valid, limit = cost(stage, cfg, cls, d, r, lazy=True)
+    sim, valid, limit = cost(stage, cfg, cls, d, r, lazy=True, gates=gates)
     return A.solve(sim, valid, limit)

@@ -61,11 +61,12 @@ class Tracks:
         self.has_vel = np.zeros(0, bool)
         self.boxes = np.zeros((0, 4), np.int64)
         self.areas = np.zeros(0, np.int64)
+        self.has_emb = np.zeros(0, bool)  # emb[k] is not None (kept as a column: one array per frame, no scan)
         self.crops: list[np.ndarray] = []
         self.emb: list[np.ndarray | None] = []
 
     _COLS = ("cls", "state", "track_id", "hits", "last_frame", "obs", "pos", "log_size", "vel", "vlog",
-             "has_vel", "boxes", "areas")
+             "has_vel", "boxes", "areas", "has_emb")
 
     def __len__(self) -> int:
         return len(self.cls)
@@ -79,8 +80,9 @@ class Tracks:
         new = dict(cls=np.full(n, cls), state=np.full(n, TENTATIVE), track_id=np.full(n, -1), hits=np.ones(n),
                    last_frame=np.full(n, t), obs=cen, pos=cen,
                    log_size=0.5 * np.log(np.maximum(np.asarray(areas, np.float64), 1.0)),
-                   vel=np.zeros((n, 2)) if vel is None else np.broadcast_to(np.asarray(vel, np.float64), (n, 2)),
-                   vlog=np.zeros(n), has_vel=np.full(n, vel is not None), boxes=np.reshape(boxes, (n, 4)), areas=areas)
+                   vel=np.zeros((n, 2)) if vel is None else np.full((n, 2), vel, np.float64),
+                   vlog=np.zeros(n), has_vel=np.full(n, vel is not None), boxes=np.reshape(boxes, (n, 4)), areas=areas,
+                   has_emb=np.full(n, emb is not None))
         for k in self._COLS:  # each column keeps its dtype
             col = getattr(self, k)
             setattr(self, k, np.concatenate([col, new[k]], dtype=col.dtype, casting="unsafe"))
@@ -89,11 +91,12 @@ class Tracks:
         return np.arange(first, first + n)
 
     def keep(self, rows: np.ndarray) -> None:
-        for k in self._COLS:
-            setattr(self, k, getattr(self, k)[rows])
         idx = np.flatnonzero(rows) if rows.dtype == bool else rows
-        self.crops = [self.crops[i] for i in idx]
-        self.emb = [self.emb[i] for i in idx]
+        for k in self._COLS:  # take() by index: cheaper than a boolean index on the 2-D columns
+            setattr(self, k, getattr(self, k).take(idx, 0))
+        il = idx.tolist()  # list indexing with plain ints
+        self.crops = [self.crops[i] for i in il]
+        self.emb = [self.emb[i] for i in il]
 
     @property
     def size(self) -> np.ndarray:

@@ -133,8 +133,9 @@ class Tracker:
     def _refs(self, rows, centre, size, gap) -> S.Refs:
         T = self.tracks
         rl = rows.tolist()  # list indexing with plain ints
+        emb = [T.emb[i] for i in rl] if T.has_emb.any() else [None] * len(rl)
         return S.Refs(centre, size, np.round(centre - T.obs[rows]).astype(np.int64), gap, T.has_vel[rows],
-                      [T.crops[i] for i in rl], T.boxes[rows], T.areas[rows], [T.emb[i] for i in rl])
+                      [T.crops[i] for i in rl], T.boxes[rows], T.areas[rows], emb)
 
     def _predicted(self, rows, gap):
         """(centres, sizes) of tracks `rows` at `gap` frames after their last observation."""
@@ -172,11 +173,13 @@ class Tracker:
             if not len(b):
                 continue
             rb = rows[b]
-            if stage.reference == "predicted":
-                ref = self._refs(rb, pc[b], psize[b], gap[b])
-            else:
-                ref = self._refs(rb, T.pos[rb], T.size[rb], gap[b])
-            pairs = S.match(stage, cfg, c, d.take(a), ref)
+            centre, size = (pc[b], psize[b]) if stage.reference == "predicted" else (T.pos[rb], T.size[rb])
+            gates = None
+            if d.emb is None or cfg.appearance.close <= 0:  # no embedding can let a pair past the first gates
+                gates = S.near(stage, cfg, c, d.centres[a], centre, size, T.has_vel[rb], gap[b])
+                if not gates.any():
+                    continue  # nothing within them: skip building the stage's detections and references
+            pairs = S.match(stage, cfg, c, d.take(a), self._refs(rb, centre, size, gap[b]), gates)
             if not pairs:
                 continue
             i, j = np.array(pairs, np.int64).T
@@ -222,12 +225,15 @@ class Tracker:
         T.areas[r] = d.areas[k]
         T.last_frame[r] = t
         T.hits[r] += 1
-        m = cfg.appearance.momentum
-        for i, j in zip(r.tolist(), k.tolist()):
+        rl, kl = r.tolist(), k.tolist()
+        for i, j in zip(rl, kl):
             T.crops[i] = np.ascontiguousarray(d.crops[j])
-            if d.emb is not None:
+        if d.emb is not None:
+            m = cfg.appearance.momentum
+            for i, j in zip(rl, kl):
                 e = T.emb[i]
                 T.emb[i] = d.emb[j].copy() if e is None or m == 0 else m * e + (1 - m) * d.emb[j]
+            T.has_emb[r] = True
 
     def _finish(self, t: int, det_track: np.ndarray) -> np.ndarray:
         """Transition every track; ids for the newly confirmed; -> the id of each detection."""
@@ -236,8 +242,7 @@ class Tracker:
         r = det_track[has]  # the tracks that took a detection
         matched = np.zeros(len(T), bool)
         matched[r] = True
-        has_emb = np.fromiter((e is not None for e in T.emb), bool, len(T))
-        horizon = np.where(has_emb, cfg.horizon(True), cfg.horizon(False))
+        horizon = np.where(T.has_emb, cfg.horizon(True), cfg.horizon(False))
         if cfg.lifecycle.lost_per_hit > 0:  # little evidence, short memory: a 1-frame false positive goes soon
             horizon = np.minimum(horizon, np.ceil(cfg.lifecycle.lost_per_hit * T.hits))
         T.state = transition(T.state, matched, T.hits, t - T.last_frame, horizon, cfg.lifecycle.min_hits)
