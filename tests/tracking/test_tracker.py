@@ -539,6 +539,20 @@ def test_frame_crops_centres_are_centres_of_mass():
     assert boxes[0].tolist() == [20, 10, 51, 31]
 
 
+def test_frame_crops_are_compact_copies():
+    """Crops from bitmaps own their pixels (like the RLE path's): a new track does not hold a
+    view of the caller's bitmaps, so a reused frame buffer cannot change it."""
+    from motskit.data import masks as mk
+
+    d = frame([(20, 20, 1, 1.0, 10, 12)])
+    crops, _, _, _ = A.frame_crops(d.bitmaps, mk.mask_boxes(d.bitmaps))
+    assert crops[0].flags.c_contiguous and not np.shares_memory(crops[0], d.bitmaps)
+    tr = Tracker(cfg())
+    tr.update(d)
+    d.bitmaps[:] = False  # the caller reuses its buffer
+    assert tr.tracks.crops[0].shape == (12, 10) and tr.tracks.crops[0].all()
+
+
 def test_hungarian_beats_greedy():
     # greedy on the best pair (0.9) would leave a 0.1 pair; the optimum is 0.8 + 0.8
     sim = np.array([[0.9, 0.8], [0.8, 0.1]])

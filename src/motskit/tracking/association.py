@@ -24,8 +24,10 @@ def frame_crops(bitmaps: np.ndarray, boxes: np.ndarray, index=None):
     """Full-frame masks + boxes -> (crops, int boxes (N, 4), areas (N,), centres (N, 2) (x, y)).
 
     index: which masks to take (default all), without copying the full-frame bitmaps.
-    Crops are views of `bitmaps` inside each tight box; centres are the masks' centres of
-    mass R(C) (mean column, mean row); empty masks get area 0 and centre NaN.
+    Crops are compact copies of `bitmaps` inside each tight box (as the RLE path gives: a
+    track keeps its crop, and the IoU windows then read short rows, not rows a frame apart);
+    centres are the masks' centres of mass R(C) (mean column, mean row); empty masks get area
+    0 and centre NaN.
     """
     index = np.arange(len(bitmaps)) if index is None else np.asarray(index)
     n = len(index)
@@ -37,7 +39,7 @@ def frame_crops(bitmaps: np.ndarray, boxes: np.ndarray, index=None):
     crops = []
     stats = np.zeros((n, 3), dtype=np.float64)  # area, sum of x, sum of y (crop coordinates)
     for k, (i, (x0, y0, x1, y1)) in enumerate(zip(index.tolist(), ib.tolist())):
-        c = bitmaps[i, y0:y1, x0:x1]
+        c = np.ascontiguousarray(bitmaps[i, y0:y1, x0:x1])
         crops.append(c)
         if c.size:
             u = c.view(np.uint8)  # integer row/column counts, no BLAS (threads cost more here)
