@@ -32,6 +32,10 @@ track_buffer / max_age 90, det_thresh 0.5, BoostTrack's aspect-ratio filter off)
 
     python benchmarks/association.py [--quick] [--split report|tune] [--profiles ...] [--seeds 0 1 2]
                                      [--peers /tmp/boxmot_site] [--timing]
+
+Every method runs on one thread: the BLAS / OpenMP pools are set to 1 before numpy loads
+(unless the environment sets them), since their idle worker threads otherwise spin on the
+other core after a peer's call and inflate the CPU time of whatever is measured next.
 """
 
 from __future__ import annotations
@@ -42,10 +46,14 @@ import dataclasses
 import io
 import json
 import logging
+import os
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import cv2
 import numpy as np
@@ -571,7 +579,8 @@ def dense_timing(root: Path, peers: bool, repeats: int = 3) -> dict:
            "trackhelper_over_default_rle": ms["TrackHelper reference (RLE in)"] / ms["default (RLE in)"],
            "trackhelper_over_default_rle_cpu": cpu["TrackHelper reference (RLE in)"] / cpu["default (RLE in)"],
            "default_parts_ms_median": {p: 1e3 * float(np.median(v)) for p, v in parts.items()},
-           "load": t.as_dict()["load_before"]}
+           "load": t.as_dict()["load_before"],
+           "thread_env": {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}}
     return out
 
 
