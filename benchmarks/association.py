@@ -505,16 +505,18 @@ def dense_frames(root: Path, names=("0011", "0012", "0014", "0015"), start=100, 
     return out
 
 
-def dense_timing(root: Path, peers: bool, repeats: int = 3) -> dict:
+def dense_timing(root: Path, peers: bool, repeats: int = 5) -> dict:
     """ms per frame over the dense frames, interleaved: motskit's default from RLEs (whole
-    update), from decoded bitmaps (its parts), and each peer's update on the boxes."""
+    update), from decoded bitmaps (its parts), and each peer's update on the boxes. Totals:
+    the min over the rounds; parts: the min over the rounds of each round's median frame (the
+    same statistic: this shared machine's speed drifts by up to 1.7x between rounds)."""
     fr = dense_frames(root)
     dec = []
     for d in fr:
         b = Detections(d.height, d.width, d.classes, d.scores, d.ids, rles=d.rles, bitmaps=d.get_bitmaps())
         dec.append(b)
     cfg = load_tracker_config("default")
-    parts = {"features": [], "associate": [], "output": []}
+    parts = {"features": [], "associate": [], "output": []}  # per round: the per-frame times
 
     def motskit_rle():
         tr = Tracker(cfg)
@@ -523,10 +525,12 @@ def dense_timing(root: Path, peers: bool, repeats: int = 3) -> dict:
 
     def motskit_bitmaps():
         tr = Tracker(cfg)
+        for p in parts:
+            parts[p].append([])
         for k, d in enumerate(dec):
             tr.update(d, frame=k)
             for p in parts:
-                parts[p].append(tr.last_timing[p])
+                parts[p][-1].append(tr.last_timing[p])
 
     pt = load_tracker_config("pointtrack").car
 
@@ -567,18 +571,26 @@ def dense_timing(root: Path, peers: bool, repeats: int = 3) -> dict:
     try:
         for _ in range(repeats):
             tr = Tracker(cfg)
+            for p in parts:
+                cpu_parts[p].append([])
             for k, d in enumerate(dec):
                 tr.update(d, frame=k)
                 for p in parts:
-                    cpu_parts[p].append(tr.last_timing[p])
+                    cpu_parts[p][-1].append(tr.last_timing[p])
     finally:
         trk.time = clock
+
+    def best_median(rounds):
+        return 1e3 * min(float(np.median(r)) for r in rounds if r)
+
     out = {"objects_per_frame": float(np.mean([len(d) for d in fr])), "frames": n, "ms_per_frame": ms,
            "cpu_ms_per_frame": cpu,
-           "default_parts_cpu_ms_median": {p: 1e3 * float(np.median(v)) for p, v in cpu_parts.items()},
+           "default_parts_cpu_ms_median": {p: best_median(v) for p, v in cpu_parts.items()},
            "trackhelper_over_default_rle": ms["TrackHelper reference (RLE in)"] / ms["default (RLE in)"],
            "trackhelper_over_default_rle_cpu": cpu["TrackHelper reference (RLE in)"] / cpu["default (RLE in)"],
-           "default_parts_ms_median": {p: 1e3 * float(np.median(v)) for p, v in parts.items()},
+           "default_parts_ms_median": {p: best_median(v[1:]) for p, v in parts.items()},  # v[0]: the warm-up
+           "parts_statistic": "min over rounds of the round's median frame",
+           "repeats": repeats,
            "load": t.as_dict()["load_before"],
            "thread_env": {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}}
     return out

@@ -204,17 +204,18 @@ ROWS: list[Row] = [
         },
     ),
     Row(
-        what="association, {obj:.1f} real car masks per frame ({n} frames; load {load:.1f}; min of interleaved "
-             "runs, wall / process CPU time)",
+        what="association, {obj:.1f} real car masks per frame ({n} frames; load {load:.1f}; min of {rep} interleaved "
+             "rounds, wall / process CPU time, 1 thread each)",
         file="association_timing.json",
         motskit="default, whole `update`: {bm:.2f} / {bmc:.2f} ms from bitmaps, {rl:.2f} / {rlc:.2f} ms from RLEs "
-                "(median ms per frame from bitmaps, wall (process CPU): features {fw:.2f} ({f:.2f}) + associate "
+                "(per part from bitmaps, the best round's median frame, wall (process CPU): features {fw:.2f} ({f:.2f}) + associate "
                 "{aw:.2f} ({a:.2f}) + output {ow:.2f} ({o:.2f}))",
         reference="PointTrack's TrackHelper procedure (spec §4: full-frame decode, mask IoU, Hungarian) from RLEs "
                   "{th:.2f} / {thc:.2f} ms ({x:.1f}x / {xc:.1f}x); BoxMOT `update`, KITTI setting, CPU ms: BoT-SORT "
                   "{bot:.2f}, ByteTrack {bt:.2f}, BoostTrack {bo:.2f}, HybridSORT {hy:.2f}",
         fields={
             "obj": ("dense_timing", "objects_per_frame"), "n": ("dense_timing", "frames"),
+            "rep": ("dense_timing", "repeats"),
             "load": ("dense_timing", "load", 0),
             "bm": ("dense_timing", "ms_per_frame", "default (bitmaps in)"),
             "rl": ("dense_timing", "ms_per_frame", "default (RLE in)"),
