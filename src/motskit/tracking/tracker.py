@@ -227,7 +227,7 @@ class Tracker:
         T.hits[r] += 1
         rl, kl = r.tolist(), k.tolist()
         for i, j in zip(rl, kl):
-            T.crops[i] = np.ascontiguousarray(d.crops[j])
+            T.crops[i] = d.crops[j]  # compact copies already (frame_crops, rle.crops)
         if d.emb is not None:
             m = cfg.appearance.momentum
             for i, j in zip(rl, kl):
