@@ -405,6 +405,29 @@ def oracle(dets: Sequence, clean: bool):
     return out, float("nan")
 
 
+def online_oracle(dets: Sequence, k: int):
+    """The true ids (each false positive its own id), each id reported from its k-th
+    detection on: perfect association with an online persistence filter (what min_hits k
+    does), the best an online tracker that tells false positives only by persistence can
+    reach; k = 1 is `oracle`."""
+    out, hits = {}, {}
+    for t in sorted(dets.frames):
+        d = dets.frames[t]
+        ids = d.ids.copy()
+        ids[ids < 0] = 10 ** 7 + (-ids[ids < 0])
+        keep = np.zeros(len(d), bool)
+        for j, i in enumerate(ids.tolist()):
+            hits[i] = hits.get(i, 0) + 1
+            keep[j] = hits[i] >= k
+        if not keep.any():
+            continue
+        d = d.select(keep)
+        o = disjoint(Detections(d.height, d.width, d.classes, d.scores, ids[keep], rles=d.get_rles()))
+        if len(o):
+            out[t] = o
+    return out, float("nan")
+
+
 def score(gt: dict[str, Sequence], res: dict[str, dict], cls_name: str) -> dict:
     from motskit.eval import evaluate
 
@@ -425,6 +448,8 @@ def methods(peers: bool = False) -> dict:
                 m[f"{name}:{setting}"] = (lambda mk_: lambda d, c: run_peer(mk_, d, c))(peer_factory(name, setting))
     m["oracle"] = lambda d, c: oracle(d, clean=False)
     m["clean-oracle"] = lambda d, c: oracle(d, clean=True)
+    for k in (2, 3, 4):  # reference rows, run only when named (--methods)
+        m[f"online-oracle:{k}"] = (lambda k: lambda d, c: online_oracle(d, k))(k)
     return m
 
 
@@ -625,6 +650,8 @@ def run(a) -> tuple[list[dict], list[dict]]:
     meths = methods(peers=bool(a.peers))
     if a.methods:
         meths = {k: v for k, v in meths.items() if k in set(a.methods) | {"clean-oracle"}}
+    else:
+        meths = {k: v for k, v in meths.items() if not k.startswith("online-oracle")}
     rows = []
     gts = {c: load_class(root, c, split_names(root, c, a.split), a.max_frames, a.link_jump) for c in a.classes}
     partial = H.RESULTS / f"{Path(a.out).name}.partial.jsonl"

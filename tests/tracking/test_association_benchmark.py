@@ -172,3 +172,29 @@ def test_link_jump_option_reaches_the_pseudo_gt(tmp_path):
     three = b.load_class(tmp_path, "car", None, None)["0000"]
     one = b.load_class(tmp_path, "car", None, None, b.parser().parse_args(["--link-jump", "1"]).link_jump)["0000"]
     assert _ids(one) == [1001, 1002, 1003] and _ids(three) == [1001, 1001, 1001]
+
+
+def test_online_oracle_reports_each_id_from_its_kth_detection():
+    b = _bench()
+    H, W = 60, 400
+    # id 7 in frames 0, 1, 3, 4 (a gap does not reset its count); false positive -1 in frames 1, 2
+    # and -2 in frame 4 only
+    layout = {0: [7], 1: [7, -1], 2: [-1], 3: [7], 4: [7, -2]}
+    frames = {}
+    for t, ids in layout.items():
+        bm = np.zeros((len(ids), H, W), bool)
+        for k in range(len(ids)):
+            bm[k, 10:20, 30 + 60 * k:40 + 60 * k] = True
+        frames[t] = Detections(H, W, np.ones(len(ids)), np.full(len(ids), 0.9), np.array(ids), rles=mk.encode(bm))
+    dets = Sequence("s", H, W, frames, 5)
+
+    def reported(k):
+        out, _ = b.online_oracle(dets, k)
+        return {t: sorted(int(i) for i in d.ids) for t, d in out.items()}
+
+    fp1, fp2 = 10 ** 7 + 1, 10 ** 7 + 2
+    assert reported(1) == {0: [7], 1: [7, fp1], 2: [fp1], 3: [7], 4: [7, fp2]}
+    assert reported(2) == {1: [7], 2: [fp1], 3: [7], 4: [7]}
+    assert reported(3) == {3: [7], 4: [7]}
+    kept, _ = b.oracle(dets, clean=False)  # k = 1 is the oracle that keeps false positives
+    assert {t: sorted(int(i) for i in d.ids) for t, d in kept.items()} == reported(1)
