@@ -463,7 +463,6 @@ def test_lazy_cost_matches_like_the_full_cost():
     Hungarian solve of the full cost."""
     rng = np.random.default_rng(3)
     presets = [cfg(gate=dict(centre=1.5)), emb_cfg(car=dict(threshold=-0.6), appearance=dict(cost_limit=0.9)),
-               cfg(gate=dict(centre=1.5, distance_weight=0.4), car=dict(threshold=-0.5)),
                emb_cfg(appearance=dict(close=0.5, max_dist=1.5, cost_limit=2.0)), load_tracker_config("pointtrack")]
     lone_seen = 0
     for trial in range(80):
@@ -484,25 +483,6 @@ def test_lazy_cost_matches_like_the_full_cost():
         sim2, valid2, _ = S.cost(S.STAGES[0], c, 1, d, r, gates=near)
         assert np.array_equal(sim, sim2) and np.array_equal(valid, valid2), trial
     assert lone_seen >= 20  # the shortcut was exercised
-
-
-@pytest.mark.parametrize("weight,taken", [(0.0, 1001), (0.5, 1002)])
-def test_distance_term_breaks_the_tie_of_masks_that_do_not_overlap(weight, taken):
-    """Both tracks are within the gate and neither mask overlaps the detection (IoU 0): at
-    weight 0 the costs tie (the solver takes the first track); the distance term gives it to
-    the nearer one (13 px vs 17 px; sim -0.65 vs -0.85 at weight 0.5)."""
-    tr = Tracker(cfg(gate=dict(centre=3.0, distance_weight=weight)))
-    tr.update(frame([(10, 20, 1), (40, 20, 1)]), frame=0)
-    d = frame([(27, 20, 1)])
-    out = tr.update(d, frame=1)
-    assert ids_of(out) == [taken]
-    sim, valid, _ = S.cost(S.STAGES[0], tr.config, 1, S.Dets([np.ones((10, 10), bool)], np.array([[27, 20, 37, 30]]),
-                                                                np.array([100]), np.array([[31.5, 24.5]]), np.ones(1), None),
-                           S.Refs(np.array([[14.5, 24.5], [44.5, 24.5]]), np.full(2, 10.0), np.zeros((2, 2), np.int64),
-                                  np.ones(2, np.int64), np.zeros(2, bool), [np.ones((10, 10), bool)] * 2,
-                                  np.array([[10, 20, 20, 30], [40, 20, 50, 30]]), np.full(2, 100), [None, None]))
-    np.testing.assert_allclose(sim, [[-weight * 1.7, -weight * 1.3]])
-    assert valid.all()
 
 
 @pytest.mark.parametrize("d,same", [(0.5, True), (1.5, False)])

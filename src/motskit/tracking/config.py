@@ -4,14 +4,12 @@ Per class are only the similarity of a pair (PointTrack fitted it per class, spe
 recovery stage's gate (chosen per class on the TUNE data: benchmarks/results/tuning/); every
 other rule is one rule for both classes. For a detection i and a track j of one class:
 
-    sim = s * (o - D(e_i, e_j)) + w * IoU(mask_i, reference mask of j) - lambda * d_ij
+    sim = s * (o - D(e_i, e_j)) + w * IoU(mask_i, reference mask of j)
 
 D is the embedding distance to the track's memory (taken as 0 without embeddings), the
 reference mask is the track's last mask moved to its prediction (or, for the recovery stage,
-left at its last observation), d the centre distance over the reference size
-(lambda = gate.distance_weight, one for both classes). A pair is a candidate only when
-sim > threshold and it passes the gates (normalised centre distance, area ratio, embedding
-rules); see
+left at its last observation). A pair is a candidate only when sim > threshold and it passes
+the gates (normalised centre distance, area ratio, embedding rules); see
 motskit.tracking.stages for the stages and motskit.tracking.motion for the motion model.
 
 Presets live here in code (`PRESETS`, overrides of the defaults); configs/tracker_<name>.yaml
@@ -50,7 +48,6 @@ class Gate:
     centre: float = _f(0.0, 0.0)  # centre distance <= this * predicted size (0: no gate)
     new: float = _f(0.0, 0.0)  # `centre` for tracks without a velocity yet (0: same as centre)
     area_ratio: float = _f(0.0, 0.0)  # areas differ from the predicted one by at most this factor (0: off; else >= 1)
-    distance_weight: float = _f(0.0, 0.0)  # cost term: sim -= this * centre distance / reference size (0: off)
 
 
 @dataclass

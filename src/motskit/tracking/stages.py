@@ -5,8 +5,6 @@ Hungarian method on a cost made of named terms and restricted by gates:
 
     terms:  embedding   s * (o - D)          D = distance to the track's embedding memory
             mask_iou    w * IoU(det, reference mask)
-            distance    -lambda * d          d = centre distance / reference size (breaks the
-                                             ties of pairs whose masks do not overlap)
     gates:  sim > threshold; normalised centre distance |det centre - reference centre| /
             reference size <= the stage's limit; area ratio to the reference size; with
             embeddings: D <= max_dist, and a "close" pair (D <= close) skips the geometric
@@ -99,14 +97,6 @@ class Refs:
     emb: list
 
 
-def centre_distance(centres, centre, size) -> np.ndarray:
-    """(Nd, Nt) distances of detection centres (Nd, 2) to reference centres (Nt, 2), in
-    reference sizes (Nt,)."""
-    dx = centres[:, 0, None] - centre[:, 0]  # per axis: a sum over an axis of 2 is slow
-    dy = centres[:, 1, None] - centre[:, 1]
-    return np.sqrt(dx * dx + dy * dy) / np.maximum(size, 1.0)
-
-
 def near(stage: Stage, cfg: TrackerConfig, cls: int, centres, centre, size, has_vel, gap) -> np.ndarray:
     """The keep-alive and centre distance gates (Nd, Nt) of detections at `centres` and
     references at `centre` with `size`, `has_vel` and `gap` (the first gates of `cost`)."""
@@ -115,7 +105,9 @@ def near(stage: Stage, cfg: TrackerConfig, cls: int, centres, centre, size, has_
     limit = cfg.params(cls).recovery if stage.gate == "recovery" else g.centre
     if limit <= 0:
         return np.repeat(alive[None, :], len(centres), axis=0)
-    dn = centre_distance(centres, centre, size)
+    dx = centres[:, 0, None] - centre[:, 0]  # per axis: a sum over an axis of 2 is slow
+    dy = centres[:, 1, None] - centre[:, 1]
+    dn = np.sqrt(dx * dx + dy * dy) / np.maximum(size, 1.0)
     return (dn <= (np.where(has_vel, limit, g.new) if stage.gate == "centre" and g.new > 0 else limit)) & alive
 
 
@@ -141,8 +133,6 @@ def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs, lazy: boo
         if ap.max_dist > 0:
             valid &= emb_d <= ap.max_dist
     sim0 = cs.emb_scale * (cs.emb_offset - (0.0 if emb_d is None else emb_d))  # at IoU 0 (a scalar without embeddings)
-    if g.distance_weight > 0:
-        sim0 = sim0 - g.distance_weight * centre_distance(d.centres, r.centre, r.size)
     cost_limit = ap.cost_limit if emb_d is not None else 0.0
     need = valid
     if lazy and valid.any():  # (no valid pair, as in most later stages: nothing to decide)
