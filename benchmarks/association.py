@@ -448,7 +448,7 @@ def methods(peers: bool = False) -> dict:
                 m[f"{name}:{setting}"] = (lambda mk_: lambda d, c: run_peer(mk_, d, c))(peer_factory(name, setting))
     m["oracle"] = lambda d, c: oracle(d, clean=False)
     m["clean-oracle"] = lambda d, c: oracle(d, clean=True)
-    for k in (2, 3, 4):  # reference rows, run only when named (--methods)
+    for k in (2, 3, 4, 5, 6):  # reference rows, run only when named (--methods)
         m[f"online-oracle:{k}"] = (lambda k: lambda d, c: online_oracle(d, k))(k)
     return m
 
