@@ -99,6 +99,21 @@ def _profiles(doc, cls, method, metric="HOTA", fmt="{:.1f}"):
 
 
 
+def _best_online(doc, cls, what):
+    """Per profile, the best of the online-oracle rows (k = 1 is `oracle`): 'HOTA (k)' or its
+    fraction of the clean oracle."""
+    out = []
+    for prof in PROFILES:
+        hits = [r for r in doc["aggregate"] if r["profile"] == prof and r["class"] == cls and r["split"] == "report"
+                and (r["method"] == "oracle" or r["method"].startswith("online-oracle:"))]
+        if not hits:
+            raise KeyError(f"no online-oracle rows {prof}/{cls}")
+        b = max(hits, key=lambda r: r["HOTA"])
+        k = 1 if b["method"] == "oracle" else int(b["method"].split(":")[1])
+        out.append(f"{100 * b['HOTA']:.1f} (k {k})" if what == "HOTA" else f"{b['HOTA_frac']:.1%}")
+    return " / ".join(out)
+
+
 PEERS = (("bt", "ByteTrack"), ("oc", "OC-SORT"), ("do", "DeepOCSORT"), ("bo", "BoT-SORT"), ("bs", "BoostTrack"),
          ("hy", "HybridSORT"))
 
@@ -256,6 +271,18 @@ ROWS: list[Row] = [
         )
         for cls in ("car", "pedestrian")
     ],
+    Row(
+        what="upper reference for online trackers: perfect association (true ids) behind a persistence filter, "
+             "each id reported from its k-th detection (`online-oracle:k`, k = 1-6; k = 1 keeps every false "
+             "positive), the best k per profile; REPORT sequences (first 100 frames), HOTA mean of seeds 0-2, "
+             "same four profiles",
+        file="association_online_oracle.json",
+        motskit="see the rows above",
+        reference="cars {c} (of the clean oracle {cf}); pedestrians {p} ({pf})",
+        fields={"c": lambda x: _best_online(x, "car", "HOTA"), "cf": lambda x: _best_online(x, "car", "frac"),
+                "p": lambda x: _best_online(x, "pedestrian", "HOTA"),
+                "pf": lambda x: _best_online(x, "pedestrian", "frac")},
+    ),
     *[
         Row(
             what=f"{cls}s, same detections, BoxMOT 25.0.0 peers (setting fixed in advance for KITTI: min_hits 1, "
