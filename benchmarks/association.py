@@ -97,6 +97,16 @@ PROFILES = {
     "fp-heavy": Profile(0.05, 0.3, (3, 10), 2.0, 0.3, 0.20, (0.4, 0.95), (0.4, 1.0)),
 }
 TUNE_PROFILES = ("light", "noisy")
+# Held out: defined after the default preset was frozen (2026-12-17) and never used for choosing
+# anything; run only when named with --profiles. Many misses; heavy jitter and erosion /
+# dilation; a detector whose true scores are low (0.1-0.7: most true masks fall below a
+# tracker's birth threshold).
+HELD_OUT = {
+    "miss-heavy": Profile(0.35, 0.4, (2, 8), 1.0, 0.1, 0.05, (0.3, 0.8), (0.3, 1.0)),
+    "jitter-heavy": Profile(0.05, 0.2, (2, 5), 6.0, 0.7, 0.05, (0.3, 0.8), (0.3, 1.0)),
+    "low-scores": Profile(0.10, 0.3, (2, 8), 2.0, 0.2, 0.05, (0.1, 0.5), (0.1, 0.7)),
+}
+ALL_PROFILES = {**PROFILES, **HELD_OUT}  # the four first: their seeds (index in this order) are unchanged
 LINK_JUMP = 3.0  # pseudo-GT link distance at a 1-frame gap, in sizes (module docstring)
 
 
@@ -294,8 +304,8 @@ def split_names(root: Path, cls_name: str, split: str) -> list[str]:
 
 
 def make_dets(gt: dict[str, Sequence], cls_name: str, profile: str, seed: int) -> dict[str, Sequence]:
-    rng = np.random.default_rng([seed, CLASSES[cls_name], list(PROFILES).index(profile)])
-    return {s: damage(gt[s], CLASSES[cls_name], rng, PROFILES[profile]) for s in gt}
+    rng = np.random.default_rng([seed, CLASSES[cls_name], list(ALL_PROFILES).index(profile)])
+    return {s: damage(gt[s], CLASSES[cls_name], rng, ALL_PROFILES[profile]) for s in gt}
 
 
 # ---- trackers ------------------------------------------------------------------------------
@@ -696,7 +706,7 @@ def parser():
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--split", choices=("report", "tune"), default="report")
     p.add_argument("--classes", nargs="+", default=["car", "pedestrian"])
-    p.add_argument("--profiles", nargs="+", default=list(PROFILES), choices=list(PROFILES))
+    p.add_argument("--profiles", nargs="+", default=list(PROFILES), choices=list(ALL_PROFILES))
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     p.add_argument("--methods", nargs="+", default=None, help="subset of methods (clean-oracle always runs)")
     p.add_argument("--peers", default=None, help="folder with BoxMOT installed apart (pip --target)")
@@ -728,7 +738,7 @@ def main(argv=None) -> int:
     if a.timing_only and a.peers:
         sys.path.insert(0, a.peers)
         logging.getLogger("boxmot").setLevel(logging.ERROR)
-    extra = {"aggregate": agg, "profiles": {k: dataclasses.asdict(v) for k, v in PROFILES.items()},
+    extra = {"aggregate": agg, "profiles": {k: dataclasses.asdict(ALL_PROFILES[k]) for k in a.profiles},
              "tune_sequences": TUNE, "tune_profiles": TUNE_PROFILES,
              "configs": {n: cfgmod.to_dict(load_tracker_config(n)) for n in ("pointtrack", "paper", "default")}}
     if a.timing or a.timing_only:

@@ -198,3 +198,11 @@ def test_online_oracle_reports_each_id_from_its_kth_detection():
     assert reported(3) == {3: [7], 4: [7]}
     kept, _ = b.oracle(dets, clean=False)  # k = 1 is the oracle that keeps false positives
     assert {t: sorted(int(i) for i in d.ids) for t, d in kept.items()} == reported(1)
+
+
+def test_held_out_profiles_leave_the_reported_profiles_seeds_alone():
+    b = _bench()
+    # make_dets seeds each profile by its index in ALL_PROFILES: the four come first, unchanged
+    assert list(b.ALL_PROFILES)[:len(b.PROFILES)] == list(b.PROFILES)
+    assert not set(b.HELD_OUT) & (set(b.PROFILES) | set(b.TUNE_PROFILES))
+    assert b.parser().parse_args([]).profiles == list(b.PROFILES)  # run only when named
