@@ -352,6 +352,37 @@ def test_has_emb_column_follows_the_embeddings():
     assert seen[:2] == [[False], [True]] and seen[4] == [False, True]  # births without, updates with, a mix
 
 
+def test_tracks_columns_through_growth_keep_and_replacement():
+    """Tracks' columns (views of buffers with spare rows) hold the rows appended past the
+    initial capacity, compacted by keep, and a column replaced by a whole array."""
+    from motskit.tracking.track import Tracks
+
+    T = Tracks(capacity=2)
+    want = []
+    for t in range(4):  # 3 tracks a frame: grows 2 -> 4 -> 8 -> 16
+        n = 3
+        xy = np.arange(t * 10, t * 10 + n * 2, dtype=np.float64).reshape(n, 2)
+        rows = T.add(1 + t % 2, t, [np.ones((2, 2), bool)] * n, np.full((n, 4), t), np.full(n, 4 + t), xy, None,
+                     vel=None if t % 2 else np.array([0.5, -0.5]))
+        assert rows.tolist() == list(range(3 * t, 3 * t + 3))
+        want += [(1 + t % 2, t, tuple(p), t % 2 == 0) for p in xy.tolist()]
+    got = list(zip(T.cls.tolist(), T.last_frame.tolist(), map(tuple, T.pos.tolist()), T.has_vel.tolist()))
+    assert got == want and len(T) == 12 and len(T.crops) == len(T.emb) == 12
+    assert T.vel[T.has_vel].tolist() == [[0.5, -0.5]] * 6 and not T.vel[~T.has_vel].any()
+    T.state = np.arange(12, dtype=np.int8) % 3  # replaced from outside
+    keep = np.arange(12) % 4 != 1
+    T.keep(keep)
+    assert T.state.tolist() == [(k % 3) for k in range(12) if k % 4 != 1]
+    assert list(zip(T.cls.tolist(), T.last_frame.tolist())) == [w[:2] for w, k in zip(want, keep) if k]
+    T.keep(np.array([True] * 8 + [False]))  # into the other buffers and back
+    T.add(2, 9, [np.ones((1, 1), bool)], np.zeros((1, 4)), np.array([1]), np.array([[1.0, 2.0]]), None)
+    assert T.state.tolist() == [(k % 3) for k in range(12) if k % 4 != 1][:8] + [0]
+    assert T.pos[-1].tolist() == [1.0, 2.0] and T.last_frame[-1] == 9 and T.hits.tolist() == [1] * 9
+    T.hits = T.hits + 1  # replaced, then a row appended within the capacity (no keep between)
+    T.add(1, 10, [np.ones((1, 1), bool)], np.zeros((1, 4)), np.ones(1), np.zeros((1, 2)), None)
+    assert T.hits.tolist() == [2] * 9 + [1] and T.last_frame[-2:].tolist() == [9, 10]
+
+
 def test_deterministic_and_reset():
     rng = np.random.default_rng(3)
     frames = []
@@ -526,6 +557,32 @@ def test_pairwise_iou_matches_pycocotools_with_shift():
     assert got2[1, 2] == pytest.approx(want[1, 2]) and np.count_nonzero(got2) == 1
 
 
+def test_pairwise_iou_equals_full_frame_counts_bit_for_bit():
+    """On crops: the float64 IoU of the full-frame pixel counts, to the bit, including boxes
+    that do not meet (0) and candidates left out (0)."""
+    rng = np.random.default_rng(4)
+    a = np.zeros((6, H, W), bool)
+    b = np.zeros((5, H, W), bool)
+    for m in (a, b):
+        for k in range(len(m)):
+            x, y = rng.integers(8, W - 48), rng.integers(8, H - 38)
+            m[k, y:y + int(rng.integers(3, 30)), x:x + int(rng.integers(3, 40))] = rng.random() > 0.2
+            m[k, y, x] = True
+    from motskit.data import masks as mk
+
+    ca, ba, aa, _ = A.frame_crops(a, mk.mask_boxes(a))
+    cb, bb, ab, _ = A.frame_crops(b, mk.mask_boxes(b))
+    shift = rng.integers(-6, 7, (5, 2))
+    moved = np.stack([_shift(b[j], *shift[j]) for j in range(5)])
+    inter = (a[:, None] & moved[None]).sum((2, 3)).astype(np.float64)
+    want = inter / np.maximum(a.sum((1, 2))[:, None] + moved.sum((1, 2))[None] - inter, 1)
+    cand = rng.random((6, 5)) > 0.4
+    for c, w in ((None, want), (cand, np.where(cand, want, 0.0))):
+        got = A.pairwise_iou(ca, ba, aa, cb, bb, ab, shift, candidates=c)
+        assert np.array_equal(got.view(np.int64), w.view(np.int64))
+    assert (want > 0).any() and (want == 0).any()
+
+
 def test_frame_crops_centres_are_centres_of_mass():
     m = np.zeros((1, H, W), dtype=bool)
     m[0, 10:14, 20:30] = True
@@ -608,6 +665,30 @@ def test_resolve_overlaps_equals_make_disjoint():
         got[y0:y1, x0:x1] = c
         np.testing.assert_array_equal(got, want[k])
     assert not new[5].any()
+
+
+def test_solve_equals_the_assignment_of_the_whole_matrix():
+    """The single-pair shortcut and the reduced problem give the pairs of one Hungarian solve
+    over the whole (extended) cost matrix, invalid pairs dropped after it."""
+    from scipy.optimize import linear_sum_assignment
+
+    rng = np.random.default_rng(8)
+    for trial in range(300):
+        n, k = int(rng.integers(1, 9)), int(rng.integers(1, 9))
+        sim = -rng.random((n, k)) * 2
+        valid = rng.random((n, k)) < rng.choice([0.1, 0.3, 0.6])
+        limit = float(rng.choice([0.0, 0.5, 1.5]))
+        cost = np.where(valid, -sim, A.INVALID)
+        if limit > 0:
+            big = np.full((n + k, k + n), A.INVALID)
+            big[:n, :k] = cost
+            big[np.arange(n), k + np.arange(n)] = big[n + np.arange(k), np.arange(k)] = limit / 2
+            big[n:, k:] = 0.0
+            r, c = linear_sum_assignment(big)
+        else:
+            r, c = linear_sum_assignment(cost)
+        want = sorted((i, j) for i, j in zip(r.tolist(), c.tolist()) if i < n and j < k and valid[i, j])
+        assert sorted(A.solve(sim, valid, limit)) == want, trial
 
 
 def test_solve_cost_limit_hand_computed():

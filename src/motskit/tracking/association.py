@@ -71,6 +71,9 @@ def pairwise_iou(crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=N
     """IoU of masks a_i and b_j, with b_j moved by the integer shift_b[j] = (dx, dy).
 
     candidates: optional (Na, Nb) bool; IoU is computed only there (0 elsewhere).
+    The pairs are taken one by one on plain ints: the candidates a stage's gates leave mostly
+    overlap, so each costs its two window slices anyway, and a vectorised box test would add
+    ~25 numpy calls on tiny arrays per call.
     """
     na, nb = len(crops_a), len(crops_b)
     out = np.zeros((na, nb), dtype=np.float64)
@@ -84,19 +87,22 @@ def pairwise_iou(crops_a, boxes_a, areas_a, crops_b, boxes_b, areas_b, shift_b=N
             return out
     if shift_b is not None:
         boxes_b = boxes_b + np.asarray(shift_b, dtype=np.int64)[:, _XYXY]
-    ba = boxes_a[ii]
-    bb = boxes_b[jj]
-    # box overlaps of the pairs, only where the boxes intersect
-    box = np.concatenate([np.maximum(ba[:, :2], bb[:, :2]), np.minimum(ba[:, 2:], bb[:, 2:])], 1)
-    hit = (box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])  # (cheaper than .all(1) on a (P, 2) array)
-    if not hit.any():
-        return out
-    ii, jj, box = ii[hit], jj[hit], box[hit]
-    wa, wb = _windows(box, ba[hit]), _windows(box, bb[hit])
-    inter = np.fromiter((np.count_nonzero(crops_a[i][a1:a3, a0:a2] & crops_b[j][b1:b3, b0:b2])
-                         for i, j, (a0, a1, a2, a3), (b0, b1, b2, b3) in zip(ii.tolist(), jj.tolist(), wa, wb)),
-                        dtype=np.float64, count=len(ii))
-    out[ii, jj] = inter / np.maximum(areas_a[ii] + areas_b[jj] - inter, 1)
+    ba, bb, aa, ab = boxes_a.tolist(), boxes_b.tolist(), areas_a.tolist(), areas_b.tolist()
+    cnz = np.count_nonzero
+    for i, j in zip(ii.tolist(), jj.tolist()):
+        ax0, ay0, ax1, ay1 = ba[i]
+        bx0, by0, bx1, by1 = bb[j]
+        x0 = ax0 if ax0 > bx0 else bx0  # the boxes' overlap (no overlap: IoU 0)
+        x1 = ax1 if ax1 < bx1 else bx1
+        if x1 <= x0:
+            continue
+        y0 = ay0 if ay0 > by0 else by0
+        y1 = ay1 if ay1 < by1 else by1
+        if y1 <= y0:
+            continue
+        inter = cnz(crops_a[i][y0 - ay0:y1 - ay0, x0 - ax0:x1 - ax0] & crops_b[j][y0 - by0:y1 - by0, x0 - bx0:x1 - bx0])
+        union = aa[i] + ab[j] - inter
+        out[i, j] = inter / (union if union > 1 else 1)  # exact integers, one correctly rounded division
     return out
 
 
@@ -147,7 +153,7 @@ def embedding_distance(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray
 def alone(valid: np.ndarray) -> np.ndarray:
     """Valid pairs that are the only valid pair in their row and in their column."""
     # np.add.reduce: the sums of .sum(), without its Python wrapper (a few us on each call)
-    return valid & (np.add.reduce(valid, 1) == 1)[:, None] & (np.add.reduce(valid, 0) == 1)[None, :]
+    return valid & (np.add.reduce(valid, 1) == 1)[:, None] & (np.add.reduce(valid, 0) == 1)
 
 
 def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[tuple[int, int]]:
@@ -164,20 +170,23 @@ def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[t
         return []
     # a valid pair alone in its row and its column interacts with no other pair: take it
     # directly (if it beats staying unmatched), and solve the rest
-    single = alone(valid)
-    ar, ac = np.nonzero(single)
+    nr, nc = np.add.reduce(valid, 1), np.add.reduce(valid, 0)  # valid pairs per row, column
+    single = valid & (nr == 1)[:, None] & (nc == 1)
+    ar, ac = single.nonzero()
+    # only rows/cols with a valid pair that is not single take part (smaller problem, same optimum)
+    in_r, in_c = nr > 0, nc > 0
+    in_r[ar] = False
+    in_c[ac] = False
     if cost_limit > 0:
         ok = -sim[ar, ac] < cost_limit
         ar, ac = ar[ok], ac[ok]
     out = list(zip(ar.tolist(), ac.tolist()))
-    valid = valid & ~single
-    # only rows/cols with at least one valid pair take part (smaller problem, same optimum)
-    rows = np.flatnonzero(valid.any(1))
+    rows = in_r.nonzero()[0]
     if not len(rows):
         return out
-    cols = np.flatnonzero(valid.any(0))
-    v = valid[rows][:, cols]
-    cost = np.where(v, -sim[rows][:, cols], INVALID)
+    cols = in_c.nonzero()[0]
+    v = valid.take(rows, 0).take(cols, 1)  # (no single pair is left in these rows and columns)
+    cost = np.where(v, -sim.take(rows, 0).take(cols, 1), INVALID)
     if cost_limit > 0:
         n, k = cost.shape
         big = np.full((n + k, k + n), INVALID)

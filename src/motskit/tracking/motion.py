@@ -26,25 +26,37 @@ MAX_SCALE_LOG = float(np.log(2.0))
 
 def predict(pos, log_size, vel, vlog, has_vel, gap):
     """(N, 2) centres and (N,) sizes (sqrt area) predicted `gap` (N,) frames ahead."""
+    step, size = predict_step(log_size, vel, vlog, has_vel, gap)
+    return pos + step, size
+
+
+def predict_step(log_size, vel, vlog, has_vel, gap):
+    """(N, 2) displacements (centre = pos + displacement) and (N,) sizes `gap` frames ahead:
+    `predict` without the positions (a caller that moves pos afterwards adds it again)."""
     g = np.asarray(gap, np.float64)
     v = np.where(has_vel[:, None], vel, 0.0)
     r = np.where(has_vel, vlog, 0.0)
     # np.minimum(np.maximum()): np.clip's values without its Python wrapper (a few us per call)
-    return pos + v * g[:, None], np.exp(log_size + np.minimum(np.maximum(r * g, -MAX_SCALE_LOG), MAX_SCALE_LOG))
+    return v * g[:, None], np.exp(log_size + np.minimum(np.maximum(r * g, -MAX_SCALE_LOG), MAX_SCALE_LOG))
 
 
 def update(pos, log_size, vel, vlog, has_vel, z, z_log, gap, momentum: float):
     """New (pos, log_size, vel, vlog) of tracks observed at z (N, 2), z_log (N,) after `gap`
     (N,) frames (>= 1), by the observation-centric re-update of the module docstring."""
+    return (z.copy(), z_log.copy()) + update_rates(pos, log_size, vel, vlog, has_vel, z, z_log, gap, momentum)
+
+
+def update_rates(pos, log_size, vel, vlog, has_vel, z, z_log, gap, momentum: float):
+    """(vel, vlog) of `update` (its positions and log sizes are z and z_log)."""
     g = np.maximum(np.asarray(gap, np.float64), 1.0)
     s = (z - pos) / g[:, None]
     s_log = (z_log - log_size) / g
     keep = np.where(has_vel, momentum ** g, 0.0)
-    return z.copy(), z_log.copy(), s + keep[:, None] * (vel - s), s_log + keep * (vlog - s_log)
+    return s + keep[:, None] * (vel - s), s_log + keep * (vlog - s_log)
 
 
 def median2(d: np.ndarray) -> np.ndarray:
-    """Per-axis median of (K, 2) values (sorting two columns: np.median is slower here)."""
+    """Per-column median of (K, C) values (a sort of the columns: np.median is slower here)."""
     d = np.sort(d, axis=0)
     k = len(d)
     return (d[(k - 1) // 2] + d[k // 2]) / 2
@@ -57,7 +69,8 @@ def camera_motion(z, pred, pos, min_tracks: int):
     predictions) and of z - pos (the image motion, for new tracks); None with < min_tracks."""
     if min_tracks <= 0 or len(z) < min_tracks:
         return None
-    return median2(z - pred), median2(z - pos)
+    m = median2(np.concatenate([z - pred, z - pos], 1))  # one sort for both (per column)
+    return m[:2], m[2:]
 
 
 def compensate(pos, has_vel, residual, flow):

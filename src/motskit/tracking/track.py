@@ -35,7 +35,7 @@ def transition(state: np.ndarray, matched: np.ndarray, hits: np.ndarray, unseen:
     confirmed = hits >= min_hits
     return np.where(matched, np.where(confirmed, ACTIVE, TENTATIVE),
                     np.where((state == TENTATIVE) | (unseen >= horizon), REMOVED, LOST)
-                    ).astype(np.int8)
+                    ).astype(np.int8, copy=False)
 
 
 class Tracks:
@@ -45,28 +45,45 @@ class Tracks:
     pos: obs plus the camera motion compensated since (the position state);
     log_size: log sqrt(area) of the last mask; vel, vlog: per-frame rates of pos and
     log_size (valid where has_vel).
-    """
 
-    def __init__(self):
-        self.cls = np.zeros(0, np.int64)
-        self.state = np.zeros(0, np.int8)
-        self.track_id = np.zeros(0, np.int64)  # -1 until confirmed
-        self.hits = np.zeros(0, np.int64)
-        self.last_frame = np.zeros(0, np.int64)
-        self.obs = np.zeros((0, 2))
-        self.pos = np.zeros((0, 2))
-        self.log_size = np.zeros(0)
-        self.vel = np.zeros((0, 2))
-        self.vlog = np.zeros(0)
-        self.has_vel = np.zeros(0, bool)
-        self.boxes = np.zeros((0, 4), np.int64)
-        self.areas = np.zeros(0, np.int64)
-        self.has_emb = np.zeros(0, bool)  # emb[k] is not None (kept as a column: one array per frame, no scan)
-        self.crops: list[np.ndarray] = []
-        self.emb: list[np.ndarray | None] = []
+    Each column is a view of the first len(self) rows of a buffer with spare rows, so a birth
+    writes its rows in place instead of concatenating every column (keep() compacts into a
+    second set of buffers and swaps): the buffers are reused, so copy a column to keep its
+    values across updates. A column replaced by a whole new array (`tracks.state = ...`) is
+    taken back into its buffer on the next add or keep.
+    """
 
     _COLS = ("cls", "state", "track_id", "hits", "last_frame", "obs", "pos", "log_size", "vel", "vlog",
              "has_vel", "boxes", "areas", "has_emb")
+    _SPEC = dict(cls=(np.int64, ()), state=(np.int8, ()), track_id=(np.int64, ()), hits=(np.int64, ()),
+                 last_frame=(np.int64, ()), obs=(np.float64, (2,)), pos=(np.float64, (2,)),
+                 log_size=(np.float64, ()), vel=(np.float64, (2,)), vlog=(np.float64, ()), has_vel=(bool, ()),
+                 boxes=(np.int64, (4,)), areas=(np.int64, ()), has_emb=(bool, ()))  # emb[k] is not None
+
+    def __init__(self, capacity: int = 64):
+        self._buf = {k: np.zeros((capacity,) + s, dt) for k, (dt, s) in self._SPEC.items()}
+        self._spare = None  # keep() writes into these and swaps them with _buf
+        self._views = {}
+        self._set_views(0)
+        self.crops: list[np.ndarray] = []
+        self.emb: list[np.ndarray | None] = []
+
+    def _set_views(self, n: int) -> None:
+        for k, b in self._buf.items():
+            v = self._views[k] = b[:n]
+            setattr(self, k, v)
+
+    def _sync(self, n: int, need: int) -> None:
+        """Buffers holding the current columns (n rows) with room for `need` rows."""
+        grow = need > len(self._buf["cls"])
+        cap = max(2 * len(self._buf["cls"]), need)
+        for k in self._COLS:
+            col, b = getattr(self, k), self._buf[k]
+            if grow:
+                self._buf[k] = nb = np.zeros((cap,) + b.shape[1:], b.dtype)
+                nb[:n] = col
+            elif col is not self._views[k]:  # replaced from outside: take it back
+                b[:n] = col
 
     def __len__(self) -> int:
         return len(self.cls)
@@ -76,24 +93,42 @@ class Tracks:
         vel: (2,) initial velocity (the camera's flow) or None. Returns their rows."""
         n = len(crops)
         first = len(self)
+        end = first + n
+        self._sync(first, end)
+        B = self._buf
         cen = np.asarray(centres, np.float64).reshape(n, 2)
-        new = dict(cls=np.full(n, cls), state=np.full(n, TENTATIVE), track_id=np.full(n, -1), hits=np.ones(n),
-                   last_frame=np.full(n, t), obs=cen, pos=cen,
-                   log_size=0.5 * np.log(np.maximum(np.asarray(areas, np.float64), 1.0)),
-                   vel=np.zeros((n, 2)) if vel is None else np.full((n, 2), vel, np.float64),
-                   vlog=np.zeros(n), has_vel=np.full(n, vel is not None), boxes=np.reshape(boxes, (n, 4)), areas=areas,
-                   has_emb=np.full(n, emb is not None))
-        for k in self._COLS:  # each column keeps its dtype
-            col = getattr(self, k)
-            setattr(self, k, np.concatenate([col, new[k]], dtype=col.dtype, casting="unsafe"))
+        B["cls"][first:end] = cls
+        B["state"][first:end] = TENTATIVE
+        B["track_id"][first:end] = -1
+        B["hits"][first:end] = 1
+        B["last_frame"][first:end] = t
+        B["obs"][first:end] = cen
+        B["pos"][first:end] = cen
+        B["log_size"][first:end] = 0.5 * np.log(np.maximum(np.asarray(areas, np.float64), 1.0))
+        B["vel"][first:end] = 0.0 if vel is None else vel
+        B["vlog"][first:end] = 0.0
+        B["has_vel"][first:end] = vel is not None
+        B["boxes"][first:end] = np.reshape(boxes, (n, 4))
+        B["areas"][first:end] = areas
+        B["has_emb"][first:end] = emb is not None
+        self._set_views(end)
         self.crops += list(crops)
         self.emb += list(emb) if emb is not None else [None] * n
-        return np.arange(first, first + n)
+        return np.arange(first, end)
 
     def keep(self, rows: np.ndarray) -> None:
-        idx = np.flatnonzero(rows) if rows.dtype == bool else rows
-        for k in self._COLS:  # take() by index: cheaper than a boolean index on the 2-D columns
-            setattr(self, k, getattr(self, k).take(idx, 0))
+        idx = rows.nonzero()[0] if rows.dtype == bool else np.asarray(rows)  # (rows: 1-D)
+        m = len(idx)
+        spare = self._spare
+        if spare is None or len(spare["cls"]) != len(self._buf["cls"]):
+            spare = {k: np.zeros_like(b) for k, b in self._buf.items()}
+        views = self._views
+        for k, b in spare.items():  # take() by index: cheaper than a boolean index on the 2-D columns
+            v = views[k] = b[:m]
+            # (from the column as it is, replaced or not; idx is in range, "clip" writes out unbuffered)
+            getattr(self, k).take(idx, 0, out=v, mode="clip")
+            setattr(self, k, v)
+        self._buf, self._spare = spare, self._buf  # the rows now live in the other buffers
         il = idx.tolist()  # list indexing with plain ints
         self.crops = [self.crops[i] for i in il]
         self.emb = [self.emb[i] for i in il]

@@ -19,6 +19,7 @@ Class 10 is never tracked. Deterministic: no randomness, stable orders.
 from __future__ import annotations
 
 import time
+from itertools import chain
 
 import numpy as np
 from pycocotools import mask as mask_utils
@@ -91,7 +92,7 @@ class Tracker:
         det_track = np.full(len(sel), -1)  # row of the track each detection went to
         self.last_stages = {}
         for c in TRACKED:
-            di = np.flatnonzero(classes == c)
+            di = (classes == c).nonzero()[0]
             if not len(di) and not (self.tracks.cls == c).any():
                 continue
             rows, pos = self._associate(t, c, frame_dets.take(di))
@@ -130,84 +131,116 @@ class Tracker:
                 out[int(tid)] = T.pos[k].copy()
         return out
 
-    def _refs(self, rows, centre, size, gap) -> S.Refs:
+    def _refs(self, rows, centre, size, gap, every=False) -> S.Refs:
+        """Tracks `rows` as a stage's references; every: rows are all the tracks, in order (the
+        columns are passed as they are, not gathered)."""
         T = self.tracks
+        if every:
+            emb = T.emb[:] if T.has_emb.any() else [None] * len(T)
+            return S.Refs(centre, size, np.round(centre - T.obs).astype(np.int64), gap, T.has_vel, T.crops[:],
+                          T.boxes, T.areas, emb)
         rl = rows.tolist()  # list indexing with plain ints
         emb = [T.emb[i] for i in rl] if T.has_emb.any() else [None] * len(rl)
         return S.Refs(centre, size, np.round(centre - T.obs[rows]).astype(np.int64), gap, T.has_vel[rows],
                       [T.crops[i] for i in rl], T.boxes[rows], T.areas[rows], emb)
 
-    def _predicted(self, rows, gap):
-        """(centres, sizes) of tracks `rows` at `gap` frames after their last observation."""
+    def _predicted(self, rows, gap, every=False):
+        """(displacements, sizes) of tracks `rows` (every: all tracks, in order) at `gap` frames
+        after their last observation: the predicted centre is pos + displacement (displacement
+        None without motion.predict)."""
         T = self.tracks
         if self.config.motion.predict:
-            return motion.predict(T.pos[rows], T.log_size[rows], T.vel[rows], T.vlog[rows], T.has_vel[rows], gap)
-        return T.pos[rows], T.size[rows]
+            if every:
+                return motion.predict_step(T.log_size, T.vel, T.vlog, T.has_vel, gap)
+            return motion.predict_step(T.log_size[rows], T.vel[rows], T.vlog[rows], T.has_vel[rows], gap)
+        return None, T.size if every else T.size[rows]
 
     def _associate(self, t: int, c: int, d: S.Dets):
         """Run the stages for class c, update the matched tracks, start the new ones.
         Returns (track rows, positions in d) of every detection that has a track now."""
         cfg, T = self.config, self.tracks
-        rows = np.flatnonzero(T.cls == c)
-        gap = t - T.last_frame[rows]
-        pc, psize = self._predicted(rows, gap)
+        rows = (T.cls == c).nonzero()[0]
+        every = len(rows) == len(T)  # rows = all tracks: a stage taking all of them reads the columns as they are
+        gap = t - (T.last_frame if every else T.last_frame[rows])
+        step, psize = self._predicted(rows, gap, every)
+        # predicted centres (a new array: the camera motion moves it)
+        pc = T.pos[rows] if step is None else (T.pos if every else T.pos[rows]) + step
         free_d = np.ones(len(d.areas), bool)
         free_t = np.ones(len(rows), bool)
         confident = d.scores >= cfg.lifecycle.birth_score
-        states = T.state[rows]
+        states = T.state if every else T.state[rows]  # (T.state changes in _finish only)
         took_d, took_t, flow = [], [], None
-        wants = {"confident": confident, "low": ~confident, "left": True}
+        wants = {"confident": confident, "left": free_d}
+        takes = {}  # stage.tracks -> which tracks it takes (the stages share them)
         for stage in S.enabled(cfg, c):
             if stage.name == "compensated":  # camera motion from the confident matches moves the rest
                 if not took_d:
                     continue  # no matches so far: no camera motion
-                flow = self._camera(rows, np.concatenate(took_d), np.concatenate(took_t), gap, pc, d, free_t)
+                flow = self._camera(rows, np.concatenate(took_d), np.concatenate(took_t), gap, pc, step, d, free_t)
                 if flow is None:
                     continue
-                pc[free_t], psize[free_t] = self._predicted(rows[free_t], gap[free_t])
             self.last_stages.setdefault(stage.name, [])
-            a = np.flatnonzero(free_d & wants[stage.dets])
+            if stage.dets not in wants:
+                wants[stage.dets] = ~confident  # "low"
+            a = (free_d & wants[stage.dets]).nonzero()[0]
             if not len(a):  # nothing to match: skip building its references
                 continue
-            b = np.flatnonzero(free_t & S.takes(stage, states))
+            tk = takes.get(stage.tracks)
+            if tk is None:
+                tk = takes[stage.tracks] = S.takes(stage, states)
+            b = (free_t & tk).nonzero()[0]
             if not len(b):
                 continue
-            rb = rows[b]
-            centre, size = (pc[b], psize[b]) if stage.reference == "predicted" else (T.pos[rb], T.size[rb])
+            if len(b) == len(rows):  # all of the class's tracks: no gathers
+                rb, gb, every_b = rows, gap, every
+                centre, size = (pc, psize) if stage.reference == "predicted" else (T.pos[rb], T.size[rb])
+            else:
+                rb, gb, every_b = rows[b], gap[b], False
+                centre, size = (pc[b], psize[b]) if stage.reference == "predicted" else (T.pos[rb], T.size[rb])
             gates = None
             if d.emb is None or cfg.appearance.close <= 0:  # no embedding can let a pair past the first gates
-                gates = S.near(stage, cfg, c, d.centres[a], centre, size, T.has_vel[rb], gap[b])
+                da = d.centres if len(a) == len(d.areas) else d.centres[a]
+                gates = S.near(stage, cfg, c, da, centre, size, T.has_vel if every_b else T.has_vel[rb], gb)
                 if not gates.any():
                     continue  # nothing within them: skip building the stage's detections and references
-            pairs = S.match(stage, cfg, c, d.take(a), self._refs(rb, centre, size, gap[b]), gates)
+            pairs = S.match(stage, cfg, c, d.take(a), self._refs(rb, centre, size, gb, every_b), gates)
             if not pairs:
                 continue
-            i, j = np.array(pairs, np.int64).T
-            pa, pb = a[i], b[j]
+            ij = np.fromiter(chain.from_iterable(pairs), np.int64, 2 * len(pairs))  # i0, j0, i1, j1, ...
+            pa, pb = a[ij[0::2]], b[ij[1::2]]
             free_d[pa] = False
             free_t[pb] = False
             took_d.append(pa)
             took_t.append(pb)
             self.last_stages[stage.name].extend(zip(pa.tolist(), T.track_id[rows[pb]].tolist()))
-        pa = np.concatenate(took_d) if took_d else np.zeros(0, np.int64)
-        pb = np.concatenate(took_t) if took_t else np.zeros(0, np.int64)
-        self._update(t, rows[pb], d, pa)
-        born = np.flatnonzero(free_d & confident)
-        new = T.add(c, t, [d.crops[k] for k in born], d.boxes[born], d.areas[born], d.centres[born],
-                    None if d.emb is None else d.emb[born], vel=flow) if len(born) else born
-        return np.concatenate([rows[pb], new]), np.concatenate([pa, born])
+        pa = (took_d[0] if len(took_d) == 1 else np.concatenate(took_d)) if took_d else np.zeros(0, np.int64)
+        pb = (took_t[0] if len(took_t) == 1 else np.concatenate(took_t)) if took_t else np.zeros(0, np.int64)
+        rpb = rows[pb]
+        self._update(t, rpb, d, pa)
+        born = (free_d & confident).nonzero()[0]
+        if not len(born):
+            return rpb, pa
+        bl = born.tolist()
+        new = T.add(c, t, [d.crops[k] for k in bl], d.boxes[born], d.areas[born], d.centres[born],
+                    None if d.emb is None else d.emb[born], vel=flow)
+        return np.concatenate([rpb, new]), np.concatenate([pa, born])
 
-    def _camera(self, rows, pa, pb, gap, pc, d, free_t):
+    def _camera(self, rows, pa, pb, gap, pc, step, d, free_t):
         """Camera motion from the first-stage matches of moving tracks seen in the previous
-        frame; moves the tracks left unmatched. Returns the flow (for new tracks) or None."""
+        frame; moves the tracks left unmatched (their positions and predictions pc). Returns
+        the flow (for new tracks) or None."""
         T = self.tracks
         ok = (gap[pb] == 1) & T.has_vel[rows[pb]]
-        est = motion.camera_motion(d.centres[pa[ok]], pc[pb[ok]], T.pos[rows[pb[ok]]], self.config.motion.cmc_min_tracks)
+        pa, pb = pa[ok], pb[ok]
+        est = motion.camera_motion(d.centres[pa], pc[pb], T.pos[rows[pb]], self.config.motion.cmc_min_tracks)
         if est is None:
             return None
         residual, flow = est
-        r = rows[free_t]
-        T.pos[r] = motion.compensate(T.pos[r], T.has_vel[r], residual, flow)
+        f = free_t.nonzero()[0]
+        r = rows[f]
+        pos = motion.compensate(T.pos[r], T.has_vel[r], residual, flow)
+        T.pos[r] = pos
+        pc[f] = pos if step is None else pos + step[f]  # the prediction from the moved position (size unchanged)
         return flow
 
     def _update(self, t: int, r: np.ndarray, d: S.Dets, k: np.ndarray) -> None:
@@ -215,14 +248,16 @@ class Tracker:
         if not len(r):
             return
         T, cfg = self.tracks, self.config
-        z_log = 0.5 * np.log(np.maximum(d.areas[k].astype(np.float64), 1.0))
-        T.pos[r], T.log_size[r], T.vel[r], T.vlog[r] = motion.update(
-            T.pos[r], T.log_size[r], T.vel[r], T.vlog[r], T.has_vel[r], d.centres[k], z_log, t - T.last_frame[r],
-            cfg.motion.momentum)
+        z, area = d.centres[k], d.areas[k]
+        z_log = 0.5 * np.log(np.maximum(area, 1.0))
+        T.vel[r], T.vlog[r] = motion.update_rates(T.pos[r], T.log_size[r], T.vel[r], T.vlog[r], T.has_vel[r], z, z_log,
+                                                  t - T.last_frame[r], cfg.motion.momentum)
+        T.pos[r] = z  # motion.update's positions and log sizes: the observation's
+        T.obs[r] = z
+        T.log_size[r] = z_log
         T.has_vel[r] = True
-        T.obs[r] = d.centres[k]
         T.boxes[r] = d.boxes[k]
-        T.areas[r] = d.areas[k]
+        T.areas[r] = area
         T.last_frame[r] = t
         T.hits[r] += 1
         rl, kl = r.tolist(), k.tolist()
@@ -238,15 +273,15 @@ class Tracker:
     def _finish(self, t: int, det_track: np.ndarray) -> np.ndarray:
         """Transition every track; ids for the newly confirmed; -> the id of each detection."""
         T, cfg = self.tracks, self.config
-        has = np.flatnonzero(det_track >= 0)
+        has = (det_track >= 0).nonzero()[0]
         r = det_track[has]  # the tracks that took a detection
         matched = np.zeros(len(T), bool)
         matched[r] = True
         horizon = np.where(T.has_emb, cfg.horizon(True), cfg.horizon(False))
         if cfg.lifecycle.lost_per_hit > 0:  # little evidence, short memory: a 1-frame false positive goes soon
             horizon = np.minimum(horizon, np.ceil(cfg.lifecycle.lost_per_hit * T.hits))
-        T.state = transition(T.state, matched, T.hits, t - T.last_frame, horizon, cfg.lifecycle.min_hits)
-        for i in np.flatnonzero((T.state == ACTIVE) & (T.track_id < 0)):
+        T.state[:] = transition(T.state, matched, T.hits, t - T.last_frame, horizon, cfg.lifecycle.min_hits)
+        for i in ((T.state == ACTIVE) & (T.track_id < 0)).nonzero()[0].tolist():
             T.track_id[i] = self._new_id(int(T.cls[i]))
         ids = np.full(len(det_track), -1, np.int64)
         ids[has] = np.where(T.state[r] == ACTIVE, T.track_id[r], -1)
