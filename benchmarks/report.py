@@ -85,10 +85,10 @@ def _mean_over_seeds(doc, seeds, tracker, cls="mean", metric="HOTA"):
 PROFILES = ("light", "occlusion", "noisy", "fp-heavy")
 
 
-def _profiles(doc, cls, method, metric="HOTA", fmt="{:.1f}"):
+def _profiles(doc, cls, method, metric="HOTA", fmt="{:.1f}", profiles=PROFILES):
     """'a / b / c / d' over the damage profiles, from the benchmark's per-profile aggregate rows."""
     out = []
-    for prof in PROFILES:
+    for prof in profiles:
         hits = [r for r in doc["aggregate"] if r["profile"] == prof and r["class"] == cls
                 and r["method"] == method and r["split"] == "report"]
         if not hits:
@@ -111,6 +111,22 @@ def _best_online(doc, cls, what):
         b = max(hits, key=lambda r: r["HOTA"])
         k = 1 if b["method"] == "oracle" else int(b["method"].split(":")[1])
         out.append(f"{100 * b['HOTA']:.1f} (k {k})" if what == "HOTA" else f"{b['HOTA_frac']:.1%}")
+    return " / ".join(out)
+
+
+HELD_OUT = ("miss-heavy", "jitter-heavy", "low-scores")
+
+
+def _best_peer(doc, cls, profiles=HELD_OUT):
+    """Per profile, the BoxMOT peer (either setting) with the highest HOTA: 'value (name)'."""
+    out = []
+    for prof in profiles:
+        hits = [r for r in doc["aggregate"] if r["profile"] == prof and r["class"] == cls and r["split"] == "report"
+                and r["method"].split(":")[0] in {m for _, m in PEERS}]
+        if not hits:
+            raise KeyError(f"no peer rows {prof}/{cls}")
+        b = max(hits, key=lambda r: r["HOTA"])
+        out.append(f"{100 * b['HOTA']:.1f} ({b['method']})")
     return " / ".join(out)
 
 
@@ -324,6 +340,24 @@ ROWS: list[Row] = [
             "pt": lambda x: _profiles(x, "pedestrian", "pointtrack"),
             **_peer_fields("pedestrian", "kitti"),
             **{f"{k}d": f for k, f in _peer_fields("pedestrian", "defaults").items()},
+        },
+    ),
+    Row(
+        what="held-out damage profiles miss-heavy / jitter-heavy / low-scores (defined after the default preset was "
+             "frozen, never used for choosing: 35% missed masks; 6 px jitter with erosion / dilation; true scores "
+             "0.1-0.7), REPORT sequences (first 100 frames), HOTA mean of seeds 0-2, with the BoxMOT peers",
+        file="association_heldout.json",
+        motskit="cars: default {dc} (of the clean oracle {fc}); pedestrians: default {dp} ({fp})",
+        reference="best BoxMOT peer of both settings: cars {bc}, pedestrians {bp}; seed paper's rule: cars {pc}, "
+                  "pedestrians {pp}; clean oracle: cars {cc}, pedestrians {cp}",
+        fields={
+            **{f"d{c[0]}": (lambda x, c=c: _profiles(x, c, "default", profiles=HELD_OUT)) for c in ("car", "pedestrian")},
+            **{f"f{c[0]}": (lambda x, c=c: _profiles(x, c, "default", "HOTA_frac", "{:.1%}", HELD_OUT))
+               for c in ("car", "pedestrian")},
+            **{f"b{c[0]}": (lambda x, c=c: _best_peer(x, c)) for c in ("car", "pedestrian")},
+            **{f"p{c[0]}": (lambda x, c=c: _profiles(x, c, "paper", profiles=HELD_OUT)) for c in ("car", "pedestrian")},
+            **{f"c{c[0]}": (lambda x, c=c: _profiles(x, c, "clean-oracle", profiles=HELD_OUT))
+               for c in ("car", "pedestrian")},
         },
     ),
     Row(
