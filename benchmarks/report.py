@@ -117,6 +117,11 @@ def _best_online(doc, cls, what):
 HELD_OUT = ("miss-heavy", "jitter-heavy", "low-scores")
 
 
+def _by_class(key, method, metric="HOTA", fmt="{:.1f}", profiles=PROFILES):
+    """{key + 'c' (cars), key + 'p' (pedestrians): `_profiles` of method} for a row's fields."""
+    return {f"{key}{c[0]}": (lambda x, c=c: _profiles(x, c, method, metric, fmt, profiles)) for c in ("car", "pedestrian")}
+
+
 def _best_peer(doc, cls, profiles=HELD_OUT):
     """Per profile, the BoxMOT peer (either setting) with the highest HOTA: 'value (name)'."""
     out = []
@@ -351,13 +356,11 @@ ROWS: list[Row] = [
         reference="best BoxMOT peer of both settings: cars {bc}, pedestrians {bp}; seed paper's rule: cars {pc}, "
                   "pedestrians {pp}; clean oracle: cars {cc}, pedestrians {cp}",
         fields={
-            **{f"d{c[0]}": (lambda x, c=c: _profiles(x, c, "default", profiles=HELD_OUT)) for c in ("car", "pedestrian")},
-            **{f"f{c[0]}": (lambda x, c=c: _profiles(x, c, "default", "HOTA_frac", "{:.1%}", HELD_OUT))
-               for c in ("car", "pedestrian")},
+            **_by_class("d", "default", profiles=HELD_OUT),
+            **_by_class("f", "default", "HOTA_frac", "{:.1%}", HELD_OUT),
             **{f"b{c[0]}": (lambda x, c=c: _best_peer(x, c)) for c in ("car", "pedestrian")},
-            **{f"p{c[0]}": (lambda x, c=c: _profiles(x, c, "paper", profiles=HELD_OUT)) for c in ("car", "pedestrian")},
-            **{f"c{c[0]}": (lambda x, c=c: _profiles(x, c, "clean-oracle", profiles=HELD_OUT))
-               for c in ("car", "pedestrian")},
+            **_by_class("p", "paper", profiles=HELD_OUT),
+            **_by_class("c", "clean-oracle", profiles=HELD_OUT),
         },
     ),
     Row(
@@ -369,12 +372,11 @@ ROWS: list[Row] = [
         reference="clean oracle: cars {cc}, pedestrians {cp}; seed paper's rule: cars {pc}, pedestrians {pp}; "
                   "IoU-only Hungarian: cars {ic}, pedestrians {ip}",
         fields={
-            **{f"d{c[0]}": (lambda x, c=c: _profiles(x, c, "default")) for c in ("car", "pedestrian")},
-            **{f"f{c[0]}": (lambda x, c=c: _profiles(x, c, "default", "HOTA_frac", "{:.1%}"))
-               for c in ("car", "pedestrian")},
-            **{f"c{c[0]}": (lambda x, c=c: _profiles(x, c, "clean-oracle")) for c in ("car", "pedestrian")},
-            **{f"p{c[0]}": (lambda x, c=c: _profiles(x, c, "paper")) for c in ("car", "pedestrian")},
-            **{f"i{c[0]}": (lambda x, c=c: _profiles(x, c, "iou-baseline")) for c in ("car", "pedestrian")},
+            **_by_class("d", "default"),
+            **_by_class("f", "default", "HOTA_frac", "{:.1%}"),
+            **_by_class("c", "clean-oracle"),
+            **_by_class("p", "paper"),
+            **_by_class("i", "iou-baseline"),
         },
     ),
     Row(
