@@ -381,6 +381,10 @@ def test_tracks_columns_through_growth_keep_and_replacement():
     T.hits = T.hits + 1  # replaced, then a row appended within the capacity (no keep between)
     T.add(1, 10, [np.ones((1, 1), bool)], np.zeros((1, 4)), np.ones(1), np.zeros((1, 2)), None)
     assert T.hits.tolist() == [2] * 9 + [1] and T.last_frame[-2:].tolist() == [9, 10]
+    for bad in (np.array([0, 2]), np.array([-1]), np.ones(3, bool)):  # only a mask of every track
+        with pytest.raises(ValueError, match="bool mask of 10 tracks"):
+            T.keep(bad)
+    assert len(T) == 10 and T.last_frame[-1] == 10  # left as it was
 
 
 def test_deterministic_and_reset():

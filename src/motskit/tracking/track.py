@@ -117,7 +117,12 @@ class Tracks:
         return np.arange(first, end)
 
     def keep(self, rows: np.ndarray) -> None:
-        idx = rows.nonzero()[0] if rows.dtype == bool else np.asarray(rows)  # (rows: 1-D)
+        """Keep the tracks where the bool mask `rows` (one per track) is True, in order."""
+        rows = np.asarray(rows)
+        if rows.dtype != bool or rows.shape != (len(self),):
+            # (only a mask: the in-place compaction below relies on sorted, unique, in-range rows)
+            raise ValueError(f"Tracks.keep takes a bool mask of {len(self)} tracks, got {rows.dtype} {rows.shape}")
+        idx = rows.nonzero()[0]
         m = len(idx)
         spare = self._spare
         if spare is None or len(spare["cls"]) != len(self._buf["cls"]):
@@ -125,7 +130,7 @@ class Tracks:
         views = self._views
         for k, b in spare.items():  # take() by index: cheaper than a boolean index on the 2-D columns
             v = views[k] = b[:m]
-            # (from the column as it is, replaced or not; idx is in range, "clip" writes out unbuffered)
+            # (from the column as it is, replaced or not; idx is in range, so "clip" only skips the buffering)
             getattr(self, k).take(idx, 0, out=v, mode="clip")
             setattr(self, k, v)
         self._buf, self._spare = spare, self._buf  # the rows now live in the other buffers
