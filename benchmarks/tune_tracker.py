@@ -44,7 +44,6 @@ GRID = [  # (dotted key, values tried besides the current one)
     ("gate.centre", [0.8, 1.25]),
     ("gate.new", [1.5, 3.0]),
     ("gate.area_ratio", [0.0, 2.0, 4.0]),
-    ("gate.overlap", [0.1, 0.15, 0.2, 0.3]),
     ("car.recovery", [0.5, 1.0, 1.5]),
     ("pedestrian.recovery", [0.0, 0.5, 1.5]),
     ("lifecycle.keep_alive", [8, 15]),

@@ -16,11 +16,11 @@ gate:
   centre: 0.8
   new: 1.5
   area_ratio: 3.0
-  overlap: 0.1
+  overlap: 0.0
 motion:
   predict: true
   momentum: 0.5
-  cmc_min_tracks: 5
+  cmc_min_tracks: 3
 appearance:
   momentum: 0.8
   max_dist: 2.0

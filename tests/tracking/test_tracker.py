@@ -243,36 +243,12 @@ def test_default_recovery_gate_is_per_class(cls, x, recovered):
     # the stop behind an occluder as above, with the default preset, back x - 26 px from where
     # it was last seen and >= 19 px from its prediction (42; gate 0.8 size): only the recovery
     # stage can find it, within 0.5 size (5 px) for cars and 1 size (10 px) for pedestrians
-    # (the overlap gate off: its mask overlaps the last one at these distances, see below)
-    tr = Tracker(load_tracker_config("default", {"gate": {"overlap": 0.0}}))
+    tr = Tracker(load_tracker_config("default"))
     for t in range(3):
         tr.update(frame([(10 + 8 * t, 20, cls)]), frame=t)
     first = make_id(cls, 1)
     out = tr.update(frame([(x, 20, cls)]), frame=4)
     assert ids_of(out) == ([first] if recovered else [make_id(cls, 2)])
-
-
-@pytest.mark.parametrize("x,recovered", [(19, True), (17, False)])
-def test_default_overlap_gate_recovers_a_car_beyond_the_recovery_distance(x, recovered):
-    # the car of the test above back 7 px from its last mask (26..36): beyond the 5 px recovery
-    # distance, but the masks overlap by IoU 30 / 170 = 0.18 >= 0.1; 9 px back: 10 / 190 = 0.05
-    tr = Tracker(load_tracker_config("default"))
-    for t in range(3):
-        tr.update(frame([(10 + 8 * t, 20, 1)]), frame=t)
-    out = tr.update(frame([(x, 20, 1)]), frame=4)
-    assert ids_of(out) == ([1001] if recovered else [1002])
-    assert tr.last_stages.get("recovery", []) == ([(0, 1001)] if recovered else [])
-
-
-@pytest.mark.parametrize("overlap,same", [(0.0, False), (0.45, True), (0.55, False)])
-def test_overlap_gate_lets_a_cut_mask_past_the_centre_gate(overlap, same):
-    """A 40 x 10 car (size 20) whose left half is hidden in the next frame: its centre of mass
-    moves 10 px (0.5 size, beyond a 0.3-size centre gate) but its mask overlaps the last one
-    by IoU 200 / 400 = 0.5."""
-    tr = Tracker(cfg(gate=dict(centre=0.3, overlap=overlap)))
-    tr.update(frame([(10, 20, 1, 1.0, 40, 10)]), frame=0)
-    out = tr.update(frame([(30, 20, 1, 1.0, 20, 10)]), frame=1)
-    assert ids_of(out) == ([1001] if same else [1002])
 
 
 def test_classes_never_share_tracks_and_ids_are_kitti_style():
@@ -522,8 +498,7 @@ def test_lazy_cost_matches_like_the_full_cost():
     Hungarian solve of the full cost."""
     rng = np.random.default_rng(3)
     presets = [cfg(gate=dict(centre=1.5)), emb_cfg(car=dict(threshold=-0.6), appearance=dict(cost_limit=0.9)),
-               emb_cfg(appearance=dict(close=0.5, max_dist=1.5, cost_limit=2.0)), load_tracker_config("pointtrack"),
-               cfg(gate=dict(centre=0.6, overlap=0.1, area_ratio=3.0)), load_tracker_config("default")]
+               emb_cfg(appearance=dict(close=0.5, max_dist=1.5, cost_limit=2.0)), load_tracker_config("pointtrack")]
     lone_seen = 0
     for trial in range(80):
         c = presets[trial % len(presets)]
@@ -537,10 +512,6 @@ def test_lazy_cost_matches_like_the_full_cost():
                    [e for e in rng.random((nt, 2)) * 2])
         sim, valid, limit = S.cost(S.STAGES[0], c, 1, d, r)
         lone_seen += int(A.alone(valid).sum())
-        if d.emb is None:  # the full cost's sim is s * o + w * IoU on every valid pair (IoU counted once)
-            full = c.car.emb_scale * c.car.emb_offset + c.car.iou_weight * A.pairwise_iou(
-                d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift)
-            np.testing.assert_allclose(sim[valid], full[valid], err_msg=str(trial))
         assert S.match(S.STAGES[0], c, 1, d, r) == A.solve(sim, valid, limit), trial
         # the first gates handed in (as the tracker does) give the same cost
         near = S.near(S.STAGES[0], c, 1, d.centres, r.centre, r.size, r.has_vel, r.gap)

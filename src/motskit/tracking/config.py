@@ -147,8 +147,8 @@ _PAPER = dict(_PAPER_SIM, gate=dict(centre=1.0), lifecycle=dict(keep_alive=30))
 _DEFAULT = dict(
     car=dict(_PAPER_SIM["car"], recovery=0.5),
     pedestrian=dict(_PAPER_SIM["pedestrian"], recovery=1.0),
-    gate=dict(centre=0.8, new=1.5, area_ratio=3.0, overlap=0.1),
-    motion=dict(predict=True, momentum=0.5, cmc_min_tracks=5),
+    gate=dict(centre=0.8, new=1.5, area_ratio=3.0),
+    motion=dict(predict=True, momentum=0.5, cmc_min_tracks=3),
     # embedding scale of the bundled synthetic embedder: same object ~0.3 apart, others ~2.3
     appearance=dict(momentum=0.8, max_dist=2.0, close=1.0, cost_limit=2.5, reid_keep_alive=60),
     lifecycle=dict(keep_alive=8, birth_score=0.5, min_hits=1, lost_per_hit=3.0),
