@@ -16,7 +16,6 @@ gate:
   centre: 0.8
   new: 1.5
   area_ratio: 3.0
-  overlap: 0.0
 motion:
   predict: true
   momentum: 0.5

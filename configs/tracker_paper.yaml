@@ -16,7 +16,6 @@ gate:
   centre: 1.0
   new: 0.0
   area_ratio: 0.0
-  overlap: 0.0
 motion:
   predict: false
   momentum: 0.5

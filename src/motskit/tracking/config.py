@@ -9,8 +9,7 @@ other rule is one rule for both classes. For a detection i and a track j of one 
 D is the embedding distance to the track's memory (taken as 0 without embeddings), the
 reference mask is the track's last mask moved to its prediction (or, for the recovery stage,
 left at its last observation). A pair is a candidate only when sim > threshold and it passes
-the gates (normalised centre distance, or a mask overlap with the reference; area ratio;
-embedding rules); see
+the gates (normalised centre distance, area ratio, embedding rules); see
 motskit.tracking.stages for the stages and motskit.tracking.motion for the motion model.
 
 Presets live here in code (`PRESETS`, overrides of the defaults); configs/tracker_<name>.yaml
@@ -49,7 +48,6 @@ class Gate:
     centre: float = _f(0.0, 0.0)  # centre distance <= this * predicted size (0: no gate)
     new: float = _f(0.0, 0.0)  # `centre` for tracks without a velocity yet (0: same as centre)
     area_ratio: float = _f(0.0, 0.0)  # areas differ from the predicted one by at most this factor (0: off; else >= 1)
-    overlap: float = _f(0.0, 0.0, 1.0)  # mask IoU with the reference >= this also passes the centre gate (0: off)
 
 
 @dataclass

@@ -6,9 +6,7 @@ Hungarian method on a cost made of named terms and restricted by gates:
     terms:  embedding   s * (o - D)          D = distance to the track's embedding memory
             mask_iou    w * IoU(det, reference mask)
     gates:  sim > threshold; normalised centre distance |det centre - reference centre| /
-            reference size <= the stage's limit, or (gate.overlap) mask IoU with the reference
-            >= gate.overlap (a mask cut by an occluder or the image border moves its centre of
-            mass, not its pixels); area ratio to the reference size; with
+            reference size <= the stage's limit; area ratio to the reference size; with
             embeddings: D <= max_dist, and a "close" pair (D <= close) skips the geometric
             gates and may re-identify a track kept past keep_alive (up to reid_keep_alive)
     limit:  with embeddings, a pair must cost (-sim) less than appearance.cost_limit
@@ -124,19 +122,11 @@ def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs, lazy: boo
     emb_d = None
     if d.emb is not None and all(e is not None for e in r.emb):
         emb_d = A.embedding_distance(d.emb, np.stack(r.emb))
-    # geometric gates: keep-alive, centre distance (or mask overlap), area ratio
+    # geometric gates: keep-alive, centre distance, area ratio
     valid = near(stage, cfg, cls, d.centres, r.centre, r.size, r.has_vel, r.gap) if gates is None else gates.copy()
-    area_ok = True
-    if g.area_ratio > 0 and (g.overlap > 0 or valid.any()):
+    if g.area_ratio > 0 and valid.any():
         ratio = d.areas[:, None] / np.maximum(r.size ** 2, 1.0)
-        area_ok = (ratio <= g.area_ratio) & (ratio >= 1.0 / g.area_ratio)
-        valid &= area_ok
-    iou, cand = None, None
-    if g.overlap > 0:
-        cand = ~valid & area_ok & (r.gap <= cfg.lifecycle.keep_alive)[None, :] & may_overlap(d, r, g.overlap)
-        if cand.any():
-            iou = A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift, candidates=cand)
-            valid |= iou >= g.overlap
+        valid &= (ratio <= g.area_ratio) & (ratio >= 1.0 / g.area_ratio)
     if emb_d is not None:
         if ap.close > 0:  # a close pair skips the geometric gates
             valid |= emb_d <= ap.close
@@ -150,27 +140,14 @@ def cost(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs, lazy: boo
         if cost_limit > 0:
             decided &= -sim0 < cost_limit
         need = valid & ~decided
-    if iou is not None:  # computed already for the overlap gate
-        need = need & ~cand
     if need.any():
-        iou_need = A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift, candidates=need)
-        iou = iou_need if iou is None else iou + iou_need
-    if iou is not None:
-        sim = sim0 + cs.iou_weight * iou
+        sim = sim0 + cs.iou_weight * A.pairwise_iou(d.crops, d.boxes, d.areas, r.crops, r.boxes, r.areas, r.shift,
+                                                    candidates=need)
         valid &= sim > cs.threshold
     else:  # no IoU to add: the sim at IoU 0 everywhere
         sim = np.full(valid.shape, sim0)
         valid &= sim0 > cs.threshold
     return sim, valid, cost_limit
-
-
-def may_overlap(d: Dets, r: Refs, min_iou: float) -> np.ndarray:
-    """(Nd, Nt) pairs whose boxes (the references' moved by their shift) overlap enough that
-    the masks could reach IoU >= min_iou: IoU <= box overlap / the larger area."""
-    b = r.boxes + r.shift[:, A._XYXY]
-    w = np.minimum(d.boxes[:, None, 2], b[:, 2]) - np.maximum(d.boxes[:, None, 0], b[:, 0])
-    h = np.minimum(d.boxes[:, None, 3], b[:, 3]) - np.maximum(d.boxes[:, None, 1], b[:, 1])
-    return (np.maximum(w, 0) * np.maximum(h, 0)) >= min_iou * np.maximum(d.areas[:, None], r.areas)
 
 
 def match(stage: Stage, cfg: TrackerConfig, cls: int, d: Dets, r: Refs, gates=None) -> list[tuple[int, int]]:

@@ -201,7 +201,7 @@ class Tracker:
             if d.emb is None or cfg.appearance.close <= 0:  # no embedding can let a pair past the first gates
                 da = d.centres if len(a) == len(d.areas) else d.centres[a]
                 gates = S.near(stage, cfg, c, da, centre, size, T.has_vel if every_b else T.has_vel[rb], gb)
-                if not gates.any() and cfg.gate.overlap <= 0:
+                if not gates.any():
                     continue  # nothing within them: skip building the stage's detections and references
             pairs = S.match(stage, cfg, c, d.take(a), self._refs(rb, centre, size, gb, every_b), gates)
             if not pairs:
