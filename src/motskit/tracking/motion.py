@@ -43,16 +43,11 @@ def predict_step(log_size, vel, vlog, has_vel, gap):
 def update(pos, log_size, vel, vlog, has_vel, z, z_log, gap, momentum: float):
     """New (pos, log_size, vel, vlog) of tracks observed at z (N, 2), z_log (N,) after `gap`
     (N,) frames (>= 1), by the observation-centric re-update of the module docstring."""
-    return (z.copy(), z_log.copy()) + update_rates(pos, log_size, vel, vlog, has_vel, z, z_log, gap, momentum)
-
-
-def update_rates(pos, log_size, vel, vlog, has_vel, z, z_log, gap, momentum: float):
-    """(vel, vlog) of `update` (its positions and log sizes are z and z_log)."""
     g = np.maximum(np.asarray(gap, np.float64), 1.0)
     s = (z - pos) / g[:, None]
     s_log = (z_log - log_size) / g
     keep = np.where(has_vel, momentum ** g, 0.0)
-    return s + keep[:, None] * (vel - s), s_log + keep * (vlog - s_log)
+    return z.copy(), z_log.copy(), s + keep[:, None] * (vel - s), s_log + keep * (vlog - s_log)
 
 
 def median2(d: np.ndarray) -> np.ndarray:

@@ -250,11 +250,10 @@ class Tracker:
         T, cfg = self.tracks, self.config
         z, area = d.centres[k], d.areas[k]
         z_log = 0.5 * np.log(np.maximum(area, 1.0))
-        T.vel[r], T.vlog[r] = motion.update_rates(T.pos[r], T.log_size[r], T.vel[r], T.vlog[r], T.has_vel[r], z, z_log,
-                                                  t - T.last_frame[r], cfg.motion.momentum)
-        T.pos[r] = z  # motion.update's positions and log sizes: the observation's
+        T.pos[r], T.log_size[r], T.vel[r], T.vlog[r] = motion.update(
+            T.pos[r], T.log_size[r], T.vel[r], T.vlog[r], T.has_vel[r], z, z_log, t - T.last_frame[r],
+            cfg.motion.momentum)
         T.obs[r] = z
-        T.log_size[r] = z_log
         T.has_vel[r] = True
         T.boxes[r] = d.boxes[k]
         T.areas[r] = area
