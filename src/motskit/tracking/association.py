@@ -152,8 +152,14 @@ def embedding_distance(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray
 
 def alone(valid: np.ndarray) -> np.ndarray:
     """Valid pairs that are the only valid pair in their row and in their column."""
+    return _alone_counts(valid)[0]
+
+
+def _alone_counts(valid: np.ndarray):
+    """(`alone` of valid, valid pairs per row, per column)."""
     # np.add.reduce: the sums of .sum(), without its Python wrapper (a few us on each call)
-    return valid & (np.add.reduce(valid, 1) == 1)[:, None] & (np.add.reduce(valid, 0) == 1)
+    nr, nc = np.add.reduce(valid, 1), np.add.reduce(valid, 0)
+    return valid & (nr == 1)[:, None] & (nc == 1), nr, nc
 
 
 def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[tuple[int, int]]:
@@ -170,8 +176,7 @@ def solve(sim: np.ndarray, valid: np.ndarray, cost_limit: float = 0.0) -> list[t
         return []
     # a valid pair alone in its row and its column interacts with no other pair: take it
     # directly (if it beats staying unmatched), and solve the rest
-    nr, nc = np.add.reduce(valid, 1), np.add.reduce(valid, 0)  # valid pairs per row, column
-    single = valid & (nr == 1)[:, None] & (nc == 1)
+    single, nr, nc = _alone_counts(valid)
     ar, ac = single.nonzero()
     # only rows/cols with a valid pair that is not single take part (smaller problem, same optimum)
     in_r, in_c = nr > 0, nc > 0
